@@ -1,0 +1,51 @@
+//! Intelligent driver model and the kinematic helpers the rules share.
+
+use crate::params::DriverParams;
+
+/// IDM acceleration behind a leader at bumper gap `gap` moving at `v_lead`, or the free-road
+/// speed tracker `k (v_des - v)` without one (as the paper's simulator). Clamped to
+/// [-d_max, a_max]; a non-positive gap brakes at -d_max.
+pub fn idm_accel(p: &DriverParams, v: f64, v_des: f64, leader: Option<(f64, f64)>) -> f64 {
+    let a = match leader {
+        None => p.k_spd * (v_des - v),
+        Some((gap, _)) if gap <= 0.0 => -p.d_max,
+        Some((gap, v_lead)) => {
+            let dv = v - v_lead;
+            let s_star = (p.s_min + v * p.headway + v * dv / (2.0 * (p.a_max * p.b_comf).sqrt())).max(p.s_min);
+            let free = if v_des > 0.0 { (v / v_des).powf(p.delta) } else { 1.0 };
+            p.a_max * (1.0 - free - (s_star / gap).powi(2))
+        }
+    };
+    a.clamp(-p.d_max, p.a_max)
+}
+
+/// IDM braking towards a standing obstacle `dist` metres ahead of the front bumper, keeping
+/// `stop_margin` to it.
+pub fn stop_accel(p: &DriverParams, v: f64, dist: f64) -> f64 {
+    if dist <= 0.0 {
+        return -p.d_max;
+    }
+    let s_star = p.stop_margin + v * p.headway + v * v / (2.0 * (p.a_max * p.b_comf).sqrt());
+    let free = if p.v_des > 0.0 { (v / p.v_des).powf(p.delta) } else { 1.0 };
+    (p.a_max * (1.0 - free - (s_star / dist).powi(2))).clamp(-p.d_max, p.a_max)
+}
+
+/// Time to cover `dist` starting at speed `v` with constant acceleration `a` up to `v_max`.
+/// Infinite for a standing vehicle that is not accelerating.
+pub fn ttc_with_accel(dist: f64, v: f64, a: f64, v_max: f64) -> f64 {
+    if dist <= 0.0 {
+        return 0.0;
+    }
+    let v = v.max(0.0);
+    if a <= 0.0 {
+        return if v > 0.0 { dist / v } else { f64::INFINITY };
+    }
+    let v_max = v_max.max(v);
+    let t_cap = (v_max - v) / a;
+    let d_cap = v * t_cap + 0.5 * a * t_cap * t_cap;
+    if dist <= d_cap {
+        ((v * v + 2.0 * a * dist).sqrt() - v) / a
+    } else {
+        t_cap + (dist - d_cap) / v_max
+    }
+}

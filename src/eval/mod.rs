@@ -1,0 +1,164 @@
+//! Batch evaluation: episodes in parallel, each seeded from (run seed, scenario, episode
+//! index), so results are bit-identical for any number of threads.
+
+pub mod metrics;
+
+use std::io::Write;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::map::Map;
+use crate::params::Params;
+use crate::policy::{Policy, PolicyKind};
+use crate::scenario::Scenario;
+use crate::scene::{Outcome, Scene};
+use crate::seed::episode_seed;
+use crate::world::{MirrorWorld, World, WorldKind};
+
+pub use metrics::{EpisodeResult, Summary, summarize};
+
+/// One row of the evaluation JSON: a (scenario, policy) pair.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalRecord {
+    pub scenario: String,
+    pub policy: String,
+    pub world: String,
+    pub episodes: u64,
+    pub seed: u64,
+    pub steps_mean: f64,
+    pub steps_se: f64,
+    pub collision_rate: f64,
+    pub collision_se: f64,
+    pub collision_upper95: f64,
+    pub timeout_rate: f64,
+    pub goal_rate: f64,
+    pub steps_all_mean: f64,
+    pub steps_all_se: f64,
+    pub wall_s: f64,
+}
+
+/// Runs one episode to its end; `on_step` sees the ground truth and the chosen action index
+/// before each step.
+pub fn run_episode(
+    world: &mut dyn World,
+    policy: &mut dyn Policy,
+    params: &Params,
+    seed: u64,
+    mut on_step: impl FnMut(&Scene, usize),
+) -> Result<(Outcome, u32)> {
+    world.reset(seed)?;
+    policy.reset(seed);
+    while !world.outcome().is_terminal() {
+        let perceived = world.scene().without_routes();
+        let action = policy.act(world.map(), params, &perceived);
+        on_step(world.scene(), action);
+        world.step(params.ego_actions[action])?;
+    }
+    Ok((world.outcome(), world.scene().step))
+}
+
+/// Evaluates one (scenario, policy) pair on the mirror.
+pub fn evaluate(
+    map: &Arc<Map>,
+    params: &Params,
+    scenario: &Scenario,
+    policy: PolicyKind,
+    episodes: u64,
+    seed: u64,
+    progress: &ProgressBar,
+) -> Result<(Vec<EpisodeResult>, EvalRecord)> {
+    if episodes == 0 {
+        return Err(Error::InvalidArgument("--episodes must be at least 1".into()));
+    }
+    let start = Instant::now();
+    let results: Vec<EpisodeResult> = (0..episodes)
+        .into_par_iter()
+        .map_init(
+            || (MirrorWorld::new(map.clone(), *params, scenario.clone()), policy.build()),
+            |(world, pol), episode| {
+                let s = episode_seed(seed, scenario.name, episode);
+                let r = run_episode(world, pol.as_mut(), params, s, |_, _| {});
+                progress.inc(1);
+                r.map(|(outcome, steps)| EpisodeResult { episode, outcome, steps })
+            },
+        )
+        .collect::<Result<_>>()?;
+    let s = summarize(&results);
+    let record = EvalRecord {
+        scenario: scenario.name.to_string(),
+        policy: policy.name().to_string(),
+        world: WorldKind::Mirror.name().to_string(),
+        episodes,
+        seed,
+        steps_mean: s.steps_mean,
+        steps_se: s.steps_se,
+        collision_rate: s.collision_rate,
+        collision_se: s.collision_se,
+        collision_upper95: s.collision_upper95,
+        timeout_rate: s.timeout_rate,
+        goal_rate: s.goal_rate,
+        steps_all_mean: s.steps_all_mean,
+        steps_all_se: s.steps_all_se,
+        wall_s: start.elapsed().as_secs_f64(),
+    };
+    Ok((results, record))
+}
+
+pub fn progress_bar(total: u64) -> ProgressBar {
+    let pb = ProgressBar::new(total);
+    pb.set_style(
+        ProgressStyle::with_template("{prefix:>8} [{elapsed_precise}] {wide_bar} {pos}/{len} episodes ({per_sec}, eta {eta})")
+            .expect("valid template"),
+    );
+    pb
+}
+
+/// Writes `value` as pretty JSON through a temporary file and a rename, so a reader never
+/// sees a half-written file.
+pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    let werr = |e| Error::Write { path: path.to_path_buf(), source: e };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(werr)?;
+    }
+    let tmp = path.with_extension("json.tmp");
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(werr)?;
+        serde_json::to_writer_pretty(&mut f, value).map_err(|e| Error::Other(e.to_string()))?;
+        f.write_all(b"\n").map_err(werr)?;
+        f.sync_all().map_err(werr)?;
+    }
+    std::fs::rename(&tmp, path).map_err(werr)
+}
+
+/// The terminal table of evaluation records.
+pub fn format_table(records: &[EvalRecord]) -> String {
+    let mut out = String::new();
+    out.push_str(&format!(
+        "{:<4} {:<12} {:<7} {:>8} {:>16} {:>8} {:>18} {:>10} {:>9} {:>8}\n",
+        "scn", "policy", "world", "episodes", "steps to goal", "goal %", "collision % ± se", "ub95 %", "timeout %", "wall s"
+    ));
+    for r in records {
+        out.push_str(&format!(
+            "{:<4} {:<12} {:<7} {:>8} {:>9.1} ± {:<4.1} {:>8.2} {:>10.3} ± {:<5.3} {:>10.3} {:>9.2} {:>8.1}\n",
+            r.scenario,
+            r.policy,
+            r.world,
+            r.episodes,
+            r.steps_mean,
+            r.steps_se,
+            100.0 * r.goal_rate,
+            100.0 * r.collision_rate,
+            100.0 * r.collision_se,
+            100.0 * r.collision_upper95,
+            100.0 * r.timeout_rate,
+            r.wall_s
+        ));
+    }
+    out
+}

@@ -1,0 +1,66 @@
+//! Ego policies. A policy sees only what the controller perceives (a scene without other
+//! cars' routes) and returns the index of one of the discrete ego accelerations.
+
+use crate::behavior::{Agent, SceneIndex, driver_accel};
+use crate::error::{Error, Result};
+use crate::map::Map;
+use crate::params::Params;
+use crate::scene::Scene;
+
+pub trait Policy: Send {
+    fn name(&self) -> &'static str;
+    /// Called at the start of every episode.
+    fn reset(&mut self, _seed: u64) {}
+    /// Index into `params.ego_actions`.
+    fn act(&mut self, map: &Map, params: &Params, perceived: &Scene) -> usize;
+}
+
+/// The paper's rule-based baseline: the same time-to-collision, priority and IDM rules the
+/// other cars follow (with the ego's driver parameters), mapped to the nearest discrete action.
+#[derive(Debug, Default, Clone)]
+pub struct RuleBased;
+
+impl Policy for RuleBased {
+    fn name(&self) -> &'static str {
+        "rule-based"
+    }
+
+    fn act(&mut self, map: &Map, params: &Params, perceived: &Scene) -> usize {
+        let idx = SceneIndex::new(map, perceived);
+        let a = driver_accel(map, params, &params.ego, perceived, &idx, Agent::Ego);
+        params.nearest_action(a)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PolicyKind {
+    RuleBased,
+}
+
+impl PolicyKind {
+    pub const VALID: &'static str = "rule-based";
+
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "rule-based" => Ok(PolicyKind::RuleBased),
+            _ => Err(Error::UnknownPolicy { name: s.into(), valid: Self::VALID.into() }),
+        }
+    }
+
+    /// Parses a comma-separated list.
+    pub fn parse_list(spec: &str) -> Result<Vec<Self>> {
+        spec.split(',').map(|p| Self::parse(p.trim())).collect()
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyKind::RuleBased => "rule-based",
+        }
+    }
+
+    pub fn build(self) -> Box<dyn Policy> {
+        match self {
+            PolicyKind::RuleBased => Box::new(RuleBased),
+        }
+    }
+}

@@ -1,0 +1,44 @@
+//! Worlds the ego drives in: the standalone mirror simulator (and the SUMO bridge later). The
+//! controller code is the same for all of them.
+
+pub mod mirror;
+
+use crate::error::{Error, Result};
+use crate::map::Map;
+use crate::scene::{Outcome, Scene};
+
+pub use mirror::MirrorWorld;
+
+pub trait World {
+    /// Starts a new episode whose randomness is fully determined by `seed`.
+    fn reset(&mut self, seed: u64) -> Result<()>;
+    /// Advances one step with the given ego acceleration (m/s²) and returns the outcome.
+    fn step(&mut self, ego_accel: f64) -> Result<Outcome>;
+    /// The ground-truth scene.
+    fn scene(&self) -> &Scene;
+    fn outcome(&self) -> Outcome;
+    fn map(&self) -> &Map;
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WorldKind {
+    Mirror,
+}
+
+impl WorldKind {
+    pub const VALID: &'static str = "mirror";
+
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "mirror" => Ok(WorldKind::Mirror),
+            _ => Err(Error::UnknownWorld { name: s.into(), valid: Self::VALID.into() }),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            WorldKind::Mirror => "mirror",
+        }
+    }
+}
