@@ -133,7 +133,13 @@ impl Polyline {
             let foot = a + d * u;
             let dist = (p - foot).norm();
             if dist < best.0 - 1e-12 {
-                best = (dist, Frenet { s: self.cum[i] + u, t: cross(d, p - a) });
+                best = (
+                    dist,
+                    Frenet {
+                        s: self.cum[i] + u,
+                        t: cross(d, p - a),
+                    },
+                );
             }
         }
         best.1
@@ -255,7 +261,12 @@ pub struct OrientedBox {
 
 impl OrientedBox {
     pub fn new(center: Vec2, heading: f64, length: f64, width: f64) -> Self {
-        Self { center, heading, length, width }
+        Self {
+            center,
+            heading,
+            length,
+            width,
+        }
     }
 
     pub fn axes(&self) -> (Vec2, Vec2) {
@@ -268,7 +279,12 @@ impl OrientedBox {
         let (u, n) = self.axes();
         let (hl, hw) = (self.length / 2.0, self.width / 2.0);
         let c = self.center;
-        [c + u * hl - n * hw, c + u * hl + n * hw, c - u * hl + n * hw, c - u * hl - n * hw]
+        [
+            c + u * hl - n * hw,
+            c + u * hl + n * hw,
+            c - u * hl + n * hw,
+            c - u * hl - n * hw,
+        ]
     }
 
     /// Separating-axis test; boxes that only touch do not overlap.
@@ -321,9 +337,24 @@ mod tests {
 
     #[test]
     fn segments() {
-        assert!(segments_intersect(v2(0., 0.), v2(2., 2.), v2(0., 2.), v2(2., 0.)));
-        assert!(!segments_intersect(v2(0., 0.), v2(1., 0.), v2(0., 1.), v2(1., 1.)));
-        assert!(segments_intersect(v2(0., 0.), v2(1., 0.), v2(1., 0.), v2(1., 1.)));
+        assert!(segments_intersect(
+            v2(0., 0.),
+            v2(2., 2.),
+            v2(0., 2.),
+            v2(2., 0.)
+        ));
+        assert!(!segments_intersect(
+            v2(0., 0.),
+            v2(1., 0.),
+            v2(0., 1.),
+            v2(1., 1.)
+        ));
+        assert!(segments_intersect(
+            v2(0., 0.),
+            v2(1., 0.),
+            v2(1., 0.),
+            v2(1., 1.)
+        ));
         let sq = [v2(0., 0.), v2(1., 0.), v2(1., 1.), v2(0., 1.)];
         assert!(segment_hits_polygon(v2(-1., 0.5), v2(2., 0.5), &sq));
         assert!(segment_hits_polygon(v2(0.2, 0.2), v2(0.8, 0.8), &sq));

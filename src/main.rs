@@ -14,7 +14,11 @@ use safeturn::scene::Outcome;
 use safeturn::world::{MirrorWorld, WorldKind};
 
 #[derive(Parser)]
-#[command(name = "safeturn", version, about = "Safe RL with scene decomposition at a SUMO T-intersection")]
+#[command(
+    name = "safeturn",
+    version,
+    about = "Safe RL with scene decomposition at a SUMO T-intersection"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -79,6 +83,11 @@ enum Command {
         #[command(flatten)]
         map: MapArgs,
     },
+    /// Print what the map derived from the network: routes, priorities, conflicts, crossings.
+    Map {
+        #[command(flatten)]
+        map: MapArgs,
+    },
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -110,12 +119,23 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     let params = Params::default();
     match cli.command {
-        Command::Eval { world, scenario, policy, episodes, seed, threads, out, map } => {
+        Command::Eval {
+            world,
+            scenario,
+            policy,
+            episodes,
+            seed,
+            threads,
+            out,
+            map,
+        } => {
             WorldKind::parse(&world)?;
             let scenarios = Scenario::parse_list(&scenario)?;
             let policies = PolicyKind::parse_list(&policy)?;
             if episodes == 0 {
-                return Err(Error::InvalidArgument("--episodes must be at least 1".into()));
+                return Err(Error::InvalidArgument(
+                    "--episodes must be at least 1".into(),
+                ));
             }
             let map = Arc::new(map.load(&params)?);
             let pool = rayon::ThreadPoolBuilder::new()
@@ -127,7 +147,8 @@ fn run(cli: Cli) -> Result<()> {
                 for &pk in &policies {
                     let pb = eval::progress_bar(episodes);
                     pb.set_prefix(format!("{} {}", sc.name, pk.name()));
-                    let (_, rec) = pool.install(|| eval::evaluate(&map, &params, sc, pk, episodes, seed, &pb))?;
+                    let (_, rec) = pool
+                        .install(|| eval::evaluate(&map, &params, sc, pk, episodes, seed, &pb))?;
                     pb.finish_and_clear();
                     records.push(rec);
                     if let Some(path) = &out {
@@ -141,7 +162,15 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Run { world, scenario, policy, seed, episode, trace, map } => {
+        Command::Run {
+            world,
+            scenario,
+            policy,
+            seed,
+            episode,
+            trace,
+            map,
+        } => {
             WorldKind::parse(&world)?;
             let sc = Scenario::get(&scenario)?;
             let pk = PolicyKind::parse(&policy)?;
@@ -154,13 +183,14 @@ fn run(cli: Cli) -> Result<()> {
                 None => None,
             };
             let mut werr = None;
-            let (outcome, steps) = eval::run_episode(&mut w, pol.as_mut(), &params, ep_seed, |scene, a| {
-                if let Some(tw) = writer.as_mut()
-                    && let Err(e) = tw.write_scene(&map, scene, params.ego_actions[a])
-                {
-                    werr.get_or_insert(e);
-                }
-            })?;
+            let (outcome, steps) =
+                eval::run_episode(&mut w, pol.as_mut(), &params, ep_seed, |scene, a| {
+                    if let Some(tw) = writer.as_mut()
+                        && let Err(e) = tw.write_scene(&map, scene, params.ego_actions[a])
+                    {
+                        werr.get_or_insert(e);
+                    }
+                })?;
             if let Some(e) = werr {
                 return Err(e);
             }
@@ -189,7 +219,19 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Bench { what: BenchCommand::Mirror { scenario, episodes, map } } => {
+        Command::Map { map } => {
+            let map = map.load(&params)?;
+            print!("{}", map.describe());
+            Ok(())
+        }
+        Command::Bench {
+            what:
+                BenchCommand::Mirror {
+                    scenario,
+                    episodes,
+                    map,
+                },
+        } => {
             let sc = Scenario::get(&scenario)?;
             let map = Arc::new(map.load(&params)?);
             bench_mirror(&map, &params, &sc, episodes)
@@ -200,18 +242,31 @@ fn run(cli: Cli) -> Result<()> {
 fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -> Result<()> {
     use safeturn::world::World;
     if episodes == 0 {
-        return Err(Error::InvalidArgument("--episodes must be at least 1".into()));
+        return Err(Error::InvalidArgument(
+            "--episodes must be at least 1".into(),
+        ));
     }
-    println!("mirror throughput, scenario {}, rule-based ego, {} episodes", sc.name, episodes);
+    println!(
+        "mirror throughput, scenario {}, rule-based ego, {} episodes",
+        sc.name, episodes
+    );
     for threads in [1usize, rayon::current_num_threads()] {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().map_err(|e| Error::Other(e.to_string()))?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::Other(e.to_string()))?;
         let start = Instant::now();
         let (steps, entity_steps) = pool.install(|| {
             use rayon::prelude::*;
             (0..episodes)
                 .into_par_iter()
                 .map_init(
-                    || (MirrorWorld::new(map.clone(), *params, sc.clone()), PolicyKind::RuleBased.build()),
+                    || {
+                        (
+                            MirrorWorld::new(map.clone(), *params, sc.clone()),
+                            PolicyKind::RuleBased.build(),
+                        )
+                    },
                     |(w, pol), ep| {
                         let mut entity_steps = 0u64;
                         let seed = safeturn::seed::episode_seed(99, sc.name, ep);
@@ -248,39 +303,105 @@ struct TraceWriter {
 
 impl TraceWriter {
     fn create(path: &std::path::Path) -> Result<Self> {
-        let f = std::fs::File::create(path).map_err(|e| Error::Write { path: path.into(), source: e })?;
+        let f = std::fs::File::create(path).map_err(|e| Error::Write {
+            path: path.into(),
+            source: e,
+        })?;
         let mut w = csv::Writer::from_writer(f);
-        w.write_record(["step", "time_s", "kind", "id", "x", "y", "heading", "speed", "route", "s", "ego_accel"])
-            .map_err(|e| Error::Other(e.to_string()))?;
-        Ok(Self { path: path.into(), w })
+        w.write_record([
+            "step",
+            "time_s",
+            "kind",
+            "id",
+            "x",
+            "y",
+            "heading",
+            "speed",
+            "route",
+            "s",
+            "ego_accel",
+        ])
+        .map_err(|e| Error::Other(e.to_string()))?;
+        Ok(Self {
+            path: path.into(),
+            w,
+        })
     }
 
     fn write_scene(&mut self, map: &Map, scene: &safeturn::scene::Scene, accel: f64) -> Result<()> {
         let t = format!("{:.1}", f64::from(scene.step) * 0.1);
         let step = scene.step.to_string();
         let f = |x: f64| format!("{x:.3}");
-        let a = if accel.is_nan() { String::new() } else { f(accel) };
+        let a = if accel.is_nan() {
+            String::new()
+        } else {
+            f(accel)
+        };
         let err = |e: csv::Error| Error::Other(format!("{}: {e}", self.path.display()));
         let e = &scene.ego;
         self.w
-            .write_record([&step, &t, "ego", "0", &f(e.pos.x), &f(e.pos.y), &f(e.heading), &f(e.speed), &map.ego().id, &f(e.s), &a])
+            .write_record([
+                &step,
+                &t,
+                "ego",
+                "0",
+                &f(e.pos.x),
+                &f(e.pos.y),
+                &f(e.heading),
+                &f(e.speed),
+                &map.ego().id,
+                &f(e.s),
+                &a,
+            ])
             .map_err(err)?;
         for c in &scene.cars {
-            let (route, s) = c.route.map(|(r, s)| (map.routes[r].id.clone(), f(s))).unwrap_or_default();
+            let (route, s) = c
+                .route
+                .map(|(r, s)| (map.routes[r].id.clone(), f(s)))
+                .unwrap_or_default();
             self.w
-                .write_record([&step, &t, "car", &c.id.to_string(), &f(c.pos.x), &f(c.pos.y), &f(c.heading), &f(c.speed), &route, &s, ""])
+                .write_record([
+                    &step,
+                    &t,
+                    "car",
+                    &c.id.to_string(),
+                    &f(c.pos.x),
+                    &f(c.pos.y),
+                    &f(c.heading),
+                    &f(c.speed),
+                    &route,
+                    &s,
+                    "",
+                ])
                 .map_err(|e| Error::Other(e.to_string()))?;
         }
         for p in &scene.pedestrians {
-            let (cr, s) = p.on.map(|o| (map.crossings[o.crossing].id.clone(), f(o.s))).unwrap_or_default();
+            let (cr, s) =
+                p.on.map(|o| (map.crossings[o.crossing].id.clone(), f(o.s)))
+                    .unwrap_or_default();
             self.w
-                .write_record([&step, &t, "pedestrian", &p.id.to_string(), &f(p.pos.x), &f(p.pos.y), &f(p.heading), &f(p.speed), &cr, &s, ""])
+                .write_record([
+                    &step,
+                    &t,
+                    "pedestrian",
+                    &p.id.to_string(),
+                    &f(p.pos.x),
+                    &f(p.pos.y),
+                    &f(p.heading),
+                    &f(p.speed),
+                    &cr,
+                    &s,
+                    "",
+                ])
                 .map_err(|e| Error::Other(e.to_string()))?;
         }
         Ok(())
     }
 
     fn finish(mut self) -> Result<()> {
-        self.w.flush().map_err(|e| Error::Write { path: self.path.clone(), source: e })
+        self.w.flush().map_err(|e| Error::Write {
+            path: self.path.clone(),
+            source: e,
+        })
     }
 }

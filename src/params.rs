@@ -91,7 +91,13 @@ impl Default for Params {
             speed_limit: 10.0,
             car_accel_noise: 2.0,
             car,
-            ego: DriverParams { a_max: 2.0, v_des: 8.0, ..car },
+            // The ego assumes a foe may accelerate at its model's a_max plus one σ of noise.
+            ego: DriverParams {
+                a_max: 2.0,
+                v_des: 8.0,
+                ttc_accel: 3.0,
+                ..car
+            },
             pedestrian: PedestrianParams {
                 v_walk: 1.0,
                 v_spawn_max: 2.0,

@@ -54,7 +54,10 @@ pub enum InitialCars {
     None,
     /// One car on a route drawn uniformly from `routes`, at an integer number of metres from
     /// the window entry along its approach lane, with an integer speed in `speeds`.
-    One { routes: Vec<&'static str>, speeds: (u32, u32) },
+    One {
+        routes: Vec<&'static str>,
+        speeds: (u32, u32),
+    },
     /// For each of `max_cars`, with the birth probability, a car anywhere on a random route
     /// inside the window with a speed from the birth speeds.
     Random,
@@ -104,7 +107,10 @@ impl Scenario {
             car_birth: 0.0,
             pedestrian_birth: 0.0,
             birth_speeds: (4, 7),
-            initial_cars: InitialCars::One { routes: straight.clone(), speeds: (0, 8) },
+            initial_cars: InitialCars::One {
+                routes: straight.clone(),
+                speeds: (0, 8),
+            },
             initial_pedestrians: InitialPedestrians::None,
             obstacles: ObstacleSpec::None,
             obstacle_widths: vec![18.75],
@@ -122,7 +128,10 @@ impl Scenario {
                 name: "c",
                 description: "car-pedestrian interaction: one car on any route, one pedestrian, perfect sensing",
                 max_pedestrians: 1,
-                initial_cars: InitialCars::One { routes: vec!["EW", "ES", "WE", "WS"], speeds: (0, 8) },
+                initial_cars: InitialCars::One {
+                    routes: vec!["EW", "ES", "WE", "WS"],
+                    speeds: (0, 8),
+                },
                 initial_pedestrians: InitialPedestrians::One,
                 sensor: SensorSpec::PERFECT,
                 ..base
@@ -130,7 +139,10 @@ impl Scenario {
             "d" => Scenario {
                 name: "d",
                 description: "ego-car interaction: one car from the east turning left, perfect sensing",
-                initial_cars: InitialCars::One { routes: vec!["ES"], speeds: (0, 8) },
+                initial_cars: InitialCars::One {
+                    routes: vec!["ES"],
+                    speeds: (0, 8),
+                },
                 sensor: SensorSpec::PERFECT,
                 ..base
             },
@@ -161,10 +173,15 @@ impl Scenario {
         if spec == "all" {
             return SCENARIO_NAMES.iter().map(|n| Scenario::get(n)).collect();
         }
-        let list: Vec<Scenario> =
-            spec.split(',').map(|n| Scenario::get(n.trim())).collect::<Result<_>>()?;
+        let list: Vec<Scenario> = spec
+            .split(',')
+            .map(|n| Scenario::get(n.trim()))
+            .collect::<Result<_>>()?;
         if list.is_empty() {
-            return Err(Error::UnknownScenario { name: spec.into(), valid: "a, b, c, d, e, all".into() });
+            return Err(Error::UnknownScenario {
+                name: spec.into(),
+                valid: "a, b, c, d, e, all".into(),
+            });
         }
         Ok(list)
     }
@@ -177,7 +194,10 @@ mod tests {
     #[test]
     fn table_has_five_scenarios() {
         let all = Scenario::parse_list("all").unwrap();
-        assert_eq!(all.iter().map(|s| s.name).collect::<Vec<_>>(), SCENARIO_NAMES);
+        assert_eq!(
+            all.iter().map(|s| s.name).collect::<Vec<_>>(),
+            SCENARIO_NAMES
+        );
         assert!(all[2].sensor.perfect && all[3].sensor.perfect && !all[4].sensor.perfect);
         assert_eq!(all[4].max_cars, 3);
     }

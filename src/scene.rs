@@ -99,8 +99,13 @@ impl Scene {
     /// Whether the ego's box overlaps any car's or pedestrian's box.
     pub fn ego_collides(&self, map: &Map) -> bool {
         let ego = self.ego_box(map);
-        self.cars.iter().any(|c| ego.overlaps(&Self::car_box(map, c)))
-            || self.pedestrians.iter().any(|p| ego.overlaps(&Self::pedestrian_box(map, p)))
+        self.cars
+            .iter()
+            .any(|c| ego.overlaps(&Self::car_box(map, c)))
+            || self
+                .pedestrians
+                .iter()
+                .any(|p| ego.overlaps(&Self::pedestrian_box(map, p)))
     }
 
     /// The scene without privileged information: other cars' routes are removed.

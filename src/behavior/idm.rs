@@ -11,8 +11,13 @@ pub fn idm_accel(p: &DriverParams, v: f64, v_des: f64, leader: Option<(f64, f64)
         Some((gap, _)) if gap <= 0.0 => -p.d_max,
         Some((gap, v_lead)) => {
             let dv = v - v_lead;
-            let s_star = (p.s_min + v * p.headway + v * dv / (2.0 * (p.a_max * p.b_comf).sqrt())).max(p.s_min);
-            let free = if v_des > 0.0 { (v / v_des).powf(p.delta) } else { 1.0 };
+            let s_star = (p.s_min + v * p.headway + v * dv / (2.0 * (p.a_max * p.b_comf).sqrt()))
+                .max(p.s_min);
+            let free = if v_des > 0.0 {
+                (v / v_des).powf(p.delta)
+            } else {
+                1.0
+            };
             p.a_max * (1.0 - free - (s_star / gap).powi(2))
         }
     };
@@ -26,7 +31,11 @@ pub fn stop_accel(p: &DriverParams, v: f64, dist: f64) -> f64 {
         return -p.d_max;
     }
     let s_star = p.stop_margin + v * p.headway + v * v / (2.0 * (p.a_max * p.b_comf).sqrt());
-    let free = if p.v_des > 0.0 { (v / p.v_des).powf(p.delta) } else { 1.0 };
+    let free = if p.v_des > 0.0 {
+        (v / p.v_des).powf(p.delta)
+    } else {
+        1.0
+    };
     (p.a_max * (1.0 - free - (s_star / dist).powi(2))).clamp(-p.d_max, p.a_max)
 }
 

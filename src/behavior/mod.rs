@@ -37,12 +37,10 @@ pub struct VehicleView {
     pub routes: Vec<RouteMatch>,
 }
 
-/// Per-scene precomputation shared by all rules evaluated on that scene.
+/// Per-scene precomputation shared by all rules evaluated on that scene. Index 0 is the ego.
 #[derive(Debug, Clone, Default)]
 pub struct SceneIndex {
     pub vehicles: Vec<VehicleView>,
-    /// Index 0 is always the ego.
-    in_junction: Vec<bool>,
 }
 
 impl SceneIndex {
@@ -57,7 +55,11 @@ impl SceneIndex {
             speed: scene.ego.speed,
             length: ego_dims.length,
             width: ego_dims.width,
-            routes: vec![RouteMatch { route: map.ego_route, s: scene.ego.s, t: 0.0 }],
+            routes: vec![RouteMatch {
+                route: map.ego_route,
+                s: scene.ego.s,
+                t: 0.0,
+            }],
         });
         let car_dims = map.vtypes.car;
         for (i, c) in scene.cars.iter().enumerate() {
@@ -80,8 +82,7 @@ impl SceneIndex {
                 routes,
             });
         }
-        let in_junction = vehicles.iter().map(|v| map.in_junction(v.pos)).collect();
-        SceneIndex { vehicles, in_junction }
+        SceneIndex { vehicles }
     }
 
     fn slot(agent: Agent) -> usize {
@@ -95,6 +96,12 @@ impl SceneIndex {
         &self.vehicles[Self::slot(agent)]
     }
 }
+
+/// How far a bumper must reach into a crossing for the vehicle to be on it (m).
+const ON_CROSSING_TOLERANCE: f64 = 0.1;
+
+/// Below this speed a vehicle counts as standing (m/s).
+const STOPPED_SPEED: f64 = 0.1;
 
 /// The state a driver rule needs about the vehicle it drives.
 #[derive(Debug, Clone, Copy)]
@@ -120,7 +127,12 @@ pub fn driver_accel(
 ) -> f64 {
     let slot = SceneIndex::slot(agent);
     let view = &idx.vehicles[slot];
-    let Some(own) = view.routes.first().copied().filter(|_| view.routes.len() == 1) else {
+    let Some(own) = view
+        .routes
+        .first()
+        .copied()
+        .filter(|_| view.routes.len() == 1)
+    else {
         return 0.0; // a vehicle without a known route cannot be driven
     };
     let me = Me {
@@ -141,30 +153,20 @@ pub fn driver_accel(
     };
     let mut a = idm;
 
-    // Intersection rule, until the vehicle has passed the junction centre.
-    let passed = me.s > route.center_s || me.s > route.junction_exit_s;
+    // Intersection rule, until the vehicle has left every conflict zone.
+    let passed = route.foes.iter().all(|c| me.s > c.end);
     if !passed {
         let engaged = front > route.stop_line_s;
-        let moving = me.v > 0.0;
-        let (clogged, gap_ok) = junction_state(map, params, driver, idx, &me);
-        let stop_line = || stop_accel(driver, me.v, route.stop_line_s - front);
-        a = if route.right_of_way {
-            if clogged && engaged && moving {
-                -driver.d_max
-            } else if clogged && !engaged {
-                idm.min(stop_line())
-            } else {
-                idm
-            }
-        } else if !gap_ok && !engaged {
-            idm.min(stop_line())
-        } else if clogged && engaged && moving {
-            -driver.d_max
-        } else if gap_ok {
-            idm
-        } else {
-            0.0f64.min(idm)
-        };
+        let j = junction_state(map, params, driver, idx, &me);
+        if !j.gap_ok && !engaged {
+            a = a.min(stop_accel(driver, me.v, route.stop_line_s - front));
+        }
+        if let Some(dist) = j.occupied_ahead {
+            a = a.min(stop_accel(driver, me.v, dist));
+        }
+        if j.yield_inside && me.v > 0.0 {
+            a = -driver.d_max;
+        }
     }
 
     // Crosswalk rule: stop before a crossing while a pedestrian is on it or about to cross.
@@ -176,7 +178,8 @@ pub fn driver_accel(
         let crossing = &map.crossings[rc.crossing];
         let waiting_for = scene.pedestrians.iter().any(|p| {
             p.on.is_some_and(|on| {
-                on.crossing == rc.crossing && progress(crossing, on.s, on.dir).0 < crossing_exit(crossing, on.dir)
+                on.crossing == rc.crossing
+                    && progress(crossing, on.s, on.dir).0 < crossing_exit(crossing, on.dir)
             })
         });
         if waiting_for {
@@ -222,41 +225,69 @@ fn leader_gap(map: &Map, scene: &Scene, idx: &SceneIndex, me: &Me) -> Option<(f6
     best
 }
 
-/// (clogged, gap_ok) of the time-to-collision intersection rule for the driver `me`.
+/// What the time-to-collision intersection rule sees for one driver.
+#[derive(Debug, Clone, Copy)]
+struct JunctionState {
+    /// Every foe `me` must yield to, and that has not yet left its conflict zone, needs at
+    /// least the threshold to reach it, accelerating at `ttc_accel` (0 if already inside).
+    gap_ok: bool,
+    /// Distance to the nearest conflict zone ahead that a foe currently occupies.
+    occupied_ahead: Option<f64>,
+    /// `me` is inside a zone together with a moving foe it must yield to: brake.
+    yield_inside: bool,
+}
+
 fn junction_state(
     map: &Map,
     params: &Params,
     driver: &DriverParams,
     idx: &SceneIndex,
     me: &Me,
-) -> (bool, bool) {
+) -> JunctionState {
     let foes = &map.routes[me.route].foes;
-    let mut clogged = false;
-    let mut gap_ok = true;
+    let mut st = JunctionState {
+        gap_ok: true,
+        occupied_ahead: None,
+        yield_inside: false,
+    };
     for (slot, o) in idx.vehicles.iter().enumerate() {
         if slot == me.slot {
             continue;
         }
         for m in &o.routes {
-            if !foes.contains(&m.route) {
+            let Some(c) = foes.iter().find(|c| c.foe == m.route) else {
                 continue;
-            }
-            let r = &map.routes[m.route];
-            if m.s > r.center_s || m.s > r.junction_exit_s {
-                continue; // the foe has passed the conflict
-            }
-            let ttc = if idx.in_junction[slot] {
-                clogged = true;
-                0.0
-            } else {
-                ttc_with_accel(r.center_s - m.s, o.speed, driver.ttc_accel, params.speed_limit)
             };
-            if ttc < driver.ttc_threshold {
-                gap_ok = false;
+            if m.s > c.foe_end || me.s > c.end {
+                continue; // one of the two has left this conflict zone
+            }
+            let inside = m.s >= c.foe_start;
+            if inside {
+                if me.s < c.start {
+                    let d = c.start - me.s;
+                    st.occupied_ahead = Some(st.occupied_ahead.map_or(d, |x: f64| x.min(d)));
+                } else if c.yields && o.speed > STOPPED_SPEED {
+                    st.yield_inside = true;
+                }
+            }
+            if c.yields {
+                let ttc = if inside {
+                    0.0
+                } else {
+                    ttc_with_accel(
+                        c.foe_start - m.s,
+                        o.speed,
+                        driver.ttc_accel,
+                        params.speed_limit,
+                    )
+                };
+                if ttc < driver.ttc_threshold {
+                    st.gap_ok = false;
+                }
             }
         }
     }
-    (clogged, gap_ok)
+    st
 }
 
 /// Distance walked along the crossing path in the walking direction, and the path length.
@@ -267,17 +298,31 @@ fn progress(c: &crate::map::Crossing, s: f64, dir: f64) -> (f64, f64) {
 
 /// Progress at which a pedestrian has left the road part of the crossing.
 fn crossing_exit(c: &crate::map::Crossing, dir: f64) -> f64 {
-    if dir >= 0.0 { c.road_end } else { c.path.length() - c.road_start }
+    if dir >= 0.0 {
+        c.road_end
+    } else {
+        c.path.length() - c.road_start
+    }
 }
 
 fn crossing_entry(c: &crate::map::Crossing, dir: f64) -> f64 {
-    if dir >= 0.0 { c.road_start } else { c.path.length() - c.road_end }
+    if dir >= 0.0 {
+        c.road_start
+    } else {
+        c.path.length() - c.road_end
+    }
 }
 
 /// Walking speed a pedestrian chooses: cross at the walking speed, but before stepping onto
 /// the road wait at the kerb while a vehicle is on the crossing or would reach it within the
 /// waiting time-to-collision.
-pub fn pedestrian_speed(map: &Map, params: &Params, scene: &Scene, idx: &SceneIndex, ped: usize) -> f64 {
+pub fn pedestrian_speed(
+    map: &Map,
+    params: &Params,
+    scene: &Scene,
+    idx: &SceneIndex,
+    ped: usize,
+) -> f64 {
     let pp = &params.pedestrian;
     let p = &scene.pedestrians[ped];
     let Some(on) = p.on else {
@@ -299,8 +344,8 @@ pub fn pedestrian_speed(map: &Map, params: &Params, scene: &Scene, idx: &SceneIn
                 let front = m.s + o.length / 2.0;
                 let rear = m.s - o.length / 2.0;
                 let (near, far) = (rc.s - rc.half_extent, rc.s + rc.half_extent);
-                if front >= near && rear <= far {
-                    return true; // on the crossing
+                if front > near + ON_CROSSING_TOLERANCE && rear < far {
+                    return true; // on the crossing (a front bumper on the stop line is not)
                 }
                 front < near && o.speed > 0.0 && (near - front) / o.speed < pp.ttc_wait
             })

@@ -104,7 +104,8 @@ pub fn binomial_cdf(k: u64, n: u64, p: f64) -> f64 {
     let mut total = 0.0;
     for i in 0..=k {
         let fi = i as f64;
-        total += (ln_n - ln_gamma(fi + 1.0) - ln_gamma(nf - fi + 1.0) + fi * lp + (nf - fi) * lq).exp();
+        total +=
+            (ln_n - ln_gamma(fi + 1.0) - ln_gamma(nf - fi + 1.0) + fi * lp + (nf - fi) * lq).exp();
     }
     total.min(1.0)
 }
@@ -135,7 +136,10 @@ mod tests {
     fn zero_collisions_gives_rule_of_three() {
         // With no event in n trials the exact bound is 1 - alpha^(1/n), about 3/n.
         let ub = clopper_pearson_upper(0, 10_000, 0.05);
-        assert!((ub - (1.0 - 0.05f64.powf(1.0 / 10_000.0))).abs() < 1e-9, "{ub}");
+        assert!(
+            (ub - (1.0 - 0.05f64.powf(1.0 / 10_000.0))).abs() < 1e-9,
+            "{ub}"
+        );
     }
 
     #[test]
@@ -153,7 +157,11 @@ mod tests {
 
     #[test]
     fn summary_counts_outcomes() {
-        let r = |episode, outcome, steps| EpisodeResult { episode, outcome, steps };
+        let r = |episode, outcome, steps| EpisodeResult {
+            episode,
+            outcome,
+            steps,
+        };
         let s = summarize(&[
             r(0, Outcome::Goal, 100),
             r(1, Outcome::Goal, 120),

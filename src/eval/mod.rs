@@ -74,18 +74,29 @@ pub fn evaluate(
     progress: &ProgressBar,
 ) -> Result<(Vec<EpisodeResult>, EvalRecord)> {
     if episodes == 0 {
-        return Err(Error::InvalidArgument("--episodes must be at least 1".into()));
+        return Err(Error::InvalidArgument(
+            "--episodes must be at least 1".into(),
+        ));
     }
     let start = Instant::now();
     let results: Vec<EpisodeResult> = (0..episodes)
         .into_par_iter()
         .map_init(
-            || (MirrorWorld::new(map.clone(), *params, scenario.clone()), policy.build()),
+            || {
+                (
+                    MirrorWorld::new(map.clone(), *params, scenario.clone()),
+                    policy.build(),
+                )
+            },
             |(world, pol), episode| {
                 let s = episode_seed(seed, scenario.name, episode);
                 let r = run_episode(world, pol.as_mut(), params, s, |_, _| {});
                 progress.inc(1);
-                r.map(|(outcome, steps)| EpisodeResult { episode, outcome, steps })
+                r.map(|(outcome, steps)| EpisodeResult {
+                    episode,
+                    outcome,
+                    steps,
+                })
             },
         )
         .collect::<Result<_>>()?;
@@ -122,7 +133,10 @@ pub fn progress_bar(total: u64) -> ProgressBar {
 /// Writes `value` as pretty JSON through a temporary file and a rename, so a reader never
 /// sees a half-written file.
 pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<()> {
-    let werr = |e| Error::Write { path: path.to_path_buf(), source: e };
+    let werr = |e| Error::Write {
+        path: path.to_path_buf(),
+        source: e,
+    };
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(werr)?;
     }
@@ -141,7 +155,16 @@ pub fn format_table(records: &[EvalRecord]) -> String {
     let mut out = String::new();
     out.push_str(&format!(
         "{:<4} {:<12} {:<7} {:>8} {:>16} {:>8} {:>18} {:>10} {:>9} {:>8}\n",
-        "scn", "policy", "world", "episodes", "steps to goal", "goal %", "collision % ± se", "ub95 %", "timeout %", "wall s"
+        "scn",
+        "policy",
+        "world",
+        "episodes",
+        "steps to goal",
+        "goal %",
+        "collision % ± se",
+        "ub95 %",
+        "timeout %",
+        "wall s"
     ));
     for r in records {
         out.push_str(&format!(

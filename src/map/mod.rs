@@ -10,7 +10,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
-use crate::geometry::{Polyline, Vec2, point_in_polygon, v2, wrap_angle};
+use crate::geometry::{OrientedBox, Polyline, Vec2, point_in_polygon, v2, wrap_angle};
 
 pub type LaneId = usize;
 pub type RouteId = usize;
@@ -45,6 +45,15 @@ pub struct Dims {
     pub width: f64,
 }
 
+impl Dims {
+    pub fn max_with(self, o: Dims) -> Dims {
+        Dims {
+            length: self.length.max(o.length),
+            width: self.width.max(o.width),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VTypes {
     pub ego: Dims,
@@ -73,8 +82,9 @@ pub struct Route {
     pub link: usize,
     /// True when the route yields to no other vehicle movement at the junction.
     pub right_of_way: bool,
-    /// Routes whose junction links conflict with this one (from the junction's foe matrix).
-    pub foes: Vec<RouteId>,
+    /// Routes whose junction links conflict with this one (from the junction's foe matrix),
+    /// with the zone where the two paths come closer than a car's width.
+    pub foes: Vec<Conflict>,
     /// End of the approach lane: the stop line.
     pub stop_line_s: f64,
     /// Where the route leaves the junction's internal lanes.
@@ -95,9 +105,77 @@ impl Route {
 
     /// The route's lane at arc length `s` (clamped to the first and last lanes).
     pub fn lane_at(&self, s: f64) -> LaneId {
-        let i = self.lane_start.partition_point(|&l| l <= s).saturating_sub(1);
+        let i = self
+            .lane_start
+            .partition_point(|&l| l <= s)
+            .saturating_sub(1);
         self.lanes[i]
     }
+}
+
+/// Where two conflicting routes share space: intervals of vehicle-centre arc lengths on both
+/// within which the two vehicles' boxes could touch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Conflict {
+    pub foe: RouteId,
+    /// Whether this route must yield to the foe (the junction's response matrix).
+    pub yields: bool,
+    /// Interval of centre positions on this route.
+    pub start: f64,
+    pub end: f64,
+    /// Interval of centre positions on the foe's route.
+    pub foe_start: f64,
+    pub foe_end: f64,
+}
+
+/// Margin added around both vehicles' boxes when deriving conflict zones (m).
+const CONFLICT_MARGIN: f64 = 0.25;
+
+/// The conflict zones of routes `a` and `b` (intervals of centre positions): where a vehicle
+/// of size `dims` on one, kept on its centre line, could touch a vehicle on the other. Both are
+/// taken over their junction portions (from one length before the stop line to the exit).
+fn conflict_zone(a: &Route, b: &Route, b_id: RouteId, dims: Dims) -> Option<Conflict> {
+    let (len, wid) = (
+        dims.length + 2.0 * CONFLICT_MARGIN,
+        dims.width + 2.0 * CONFLICT_MARGIN,
+    );
+    let samples = |r: &Route| -> Vec<(f64, OrientedBox)> {
+        let (lo, hi) = ((r.stop_line_s - dims.length).max(0.0), r.junction_exit_s);
+        let n = ((hi - lo) / 0.1).ceil() as usize;
+        (0..=n)
+            .map(|i| {
+                let s = (lo + i as f64 * 0.1).min(hi);
+                let (p, h) = r.pose(s);
+                (s, OrientedBox::new(p, h, len, wid))
+            })
+            .collect()
+    };
+    let (sa, sb) = (samples(a), samples(b));
+    let mut hit_a = vec![false; sa.len()];
+    let mut hit_b = vec![false; sb.len()];
+    for (i, (_, ba)) in sa.iter().enumerate() {
+        for (j, (_, bb)) in sb.iter().enumerate() {
+            if ba.overlaps(bb) {
+                hit_a[i] = true;
+                hit_b[j] = true;
+            }
+        }
+    }
+    let interval = |samples: &[(f64, OrientedBox)], hit: &[bool]| {
+        let first = hit.iter().position(|&h| h)?;
+        let last = hit.iter().rposition(|&h| h)?;
+        Some((samples[first].0, samples[last].0))
+    };
+    let (start, end) = interval(&sa, &hit_a)?;
+    let (foe_start, foe_end) = interval(&sb, &hit_b)?;
+    Some(Conflict {
+        foe: b_id,
+        yields: false,
+        start,
+        end,
+        foe_start,
+        foe_end,
+    })
 }
 
 /// A pedestrian crossing, extended over the sidewalks at both ends: pedestrians walk along
@@ -178,7 +256,10 @@ impl Map {
     /// Default network and route file of the project.
     pub fn default_paths() -> (PathBuf, PathBuf) {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("nets");
-        (root.join("t_intersection.net.xml"), root.join("t_intersection.rou.xml"))
+        (
+            root.join("t_intersection.net.xml"),
+            root.join("t_intersection.rou.xml"),
+        )
     }
 
     /// Loads the project's default T-intersection with the default window.
@@ -189,7 +270,8 @@ impl Map {
 
     pub fn load(net_path: &Path, routes_path: &Path, window: f64) -> Result<Self> {
         let net_text = std::fs::read_to_string(net_path).map_err(|e| Error::io(net_path, e))?;
-        let rou_text = std::fs::read_to_string(routes_path).map_err(|e| Error::io(routes_path, e))?;
+        let rou_text =
+            std::fs::read_to_string(routes_path).map_err(|e| Error::io(routes_path, e))?;
         Self::from_xml(net_path, &net_text, routes_path, &rou_text, window)
     }
 
@@ -200,14 +282,22 @@ impl Map {
         rou_text: &str,
         window: f64,
     ) -> Result<Self> {
-        let net_err = |msg: String| Error::Net { path: net_path.to_path_buf(), msg };
-        let rou_err = |msg: String| Error::Routes { path: routes_path.to_path_buf(), msg };
+        let net_err = |msg: String| Error::Net {
+            path: net_path.to_path_buf(),
+            msg,
+        };
+        let rou_err = |msg: String| Error::Routes {
+            path: routes_path.to_path_buf(),
+            msg,
+        };
         let net: net::NetFile =
             quick_xml::de::from_str(net_text).map_err(|e| net_err(format!("XML: {e}")))?;
         let rou: net::RoutesFile =
             quick_xml::de::from_str(rou_text).map_err(|e| rou_err(format!("XML: {e}")))?;
         if !(window > 0.0) {
-            return Err(Error::InvalidArgument(format!("window must be positive, got {window}")));
+            return Err(Error::InvalidArgument(format!(
+                "window must be positive, got {window}"
+            )));
         }
 
         // Lanes.
@@ -220,11 +310,15 @@ impl Map {
                 edge_priority.insert(e.id.clone(), p);
             }
             if let Some(ce) = &e.crossing_edges {
-                crossing_edges.insert(e.id.clone(), ce.split_whitespace().map(String::from).collect());
+                crossing_edges.insert(
+                    e.id.clone(),
+                    ce.split_whitespace().map(String::from).collect(),
+                );
             }
             for l in &e.lanes {
-                let pts = parse_shape(&l.shape)
-                    .ok_or_else(|| net_err(format!("lane {}: unreadable shape '{}'", l.id, l.shape)))?;
+                let pts = parse_shape(&l.shape).ok_or_else(|| {
+                    net_err(format!("lane {}: unreadable shape '{}'", l.id, l.shape))
+                })?;
                 let kind = match e.function.as_deref() {
                     Some("internal") => LaneKind::Internal,
                     Some("crossing") => LaneKind::Crossing,
@@ -237,12 +331,16 @@ impl Map {
                         }
                     }
                     Some(other) => {
-                        return Err(net_err(format!("edge {}: unknown function '{other}'", e.id)));
+                        return Err(net_err(format!(
+                            "edge {}: unknown function '{other}'",
+                            e.id
+                        )));
                     }
                 };
                 // Walking areas are polygons, not centre lines; keep their outline as the shape.
-                let shape = Polyline::new(pts)
-                    .ok_or_else(|| net_err(format!("lane {}: shape needs two distinct points", l.id)))?;
+                let shape = Polyline::new(pts).ok_or_else(|| {
+                    net_err(format!("lane {}: shape needs two distinct points", l.id))
+                })?;
                 let _ = &l.disallow;
                 lane_index.insert(l.id.clone(), lanes.len());
                 lanes.push(Lane {
@@ -262,7 +360,10 @@ impl Map {
         }
 
         // The junction: the one with internal lanes.
-        let mut junctions = net.junctions.iter().filter(|j| !j.int_lanes.trim().is_empty());
+        let mut junctions = net
+            .junctions
+            .iter()
+            .filter(|j| !j.int_lanes.trim().is_empty());
         let nj = junctions
             .next()
             .ok_or_else(|| net_err("no junction with internal lanes (intLanes)".into()))?;
@@ -283,24 +384,39 @@ impl Map {
         let mut requests = vec![None; int_lanes.len()];
         for r in &nj.requests {
             if r.index >= requests.len() {
-                return Err(net_err(format!("junction {}: request index {} out of range", nj.id, r.index)));
+                return Err(net_err(format!(
+                    "junction {}: request index {} out of range",
+                    nj.id, r.index
+                )));
             }
             requests[r.index] = Some((r.response.as_str(), r.foes.as_str()));
         }
         let vehicle_links: Vec<bool> = int_lanes
             .iter()
-            .map(|id| lane_index.get(*id).is_some_and(|&l| lanes[l].kind == LaneKind::Internal))
+            .map(|id| {
+                lane_index
+                    .get(*id)
+                    .is_some_and(|&l| lanes[l].kind == LaneKind::Internal)
+            })
             .collect();
 
         // Crossings, extended over the sidewalks of the edges they cross.
         let lane_of = |id: &str| lane_index.get(id).copied();
         let mut crossings = Vec::new();
-        for (li, lane) in lanes.iter().enumerate().filter(|(_, l)| l.kind == LaneKind::Crossing) {
+        for (li, lane) in lanes
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| l.kind == LaneKind::Crossing)
+        {
             let sidewalk = crossing_edges
                 .get(&lane.edge)
                 .into_iter()
                 .flatten()
-                .filter_map(|e| lanes.iter().find(|l| &l.edge == e && l.kind == LaneKind::Sidewalk))
+                .filter_map(|e| {
+                    lanes
+                        .iter()
+                        .find(|l| &l.edge == e && l.kind == LaneKind::Sidewalk)
+                })
                 .map(|l| l.width)
                 .fold(0.0, f64::max);
             let pts = lane.shape.points();
@@ -320,7 +436,9 @@ impl Map {
             });
         }
         if crossings.is_empty() {
-            return Err(net_err("no pedestrian crossings (edges with function=\"crossing\")".into()));
+            return Err(net_err(
+                "no pedestrian crossings (edges with function=\"crossing\")".into(),
+            ));
         }
 
         // Vehicle types.
@@ -331,24 +449,40 @@ impl Map {
                 .find(|t| t.id == id)
                 .ok_or_else(|| rou_err(format!("missing <vType id=\"{id}\">")))?;
             match (t.length, t.width) {
-                (Some(length), Some(width)) if length > 0.0 && width > 0.0 => Ok(Dims { length, width }),
-                _ => Err(rou_err(format!("vType '{id}' needs positive length and width"))),
+                (Some(length), Some(width)) if length > 0.0 && width > 0.0 => {
+                    Ok(Dims { length, width })
+                }
+                _ => Err(rou_err(format!(
+                    "vType '{id}' needs positive length and width"
+                ))),
             }
         };
-        let vtypes = VTypes { ego: dims("ego")?, car: dims("car")?, ped: dims("ped")? };
+        let vtypes = VTypes {
+            ego: dims("ego")?,
+            car: dims("car")?,
+            ped: dims("ped")?,
+        };
 
         // Routes as chains of lanes.
         let road_lane_of_edge = |edge: &str| {
-            lanes.iter().position(|l| l.edge == edge && l.kind == LaneKind::Road)
+            lanes
+                .iter()
+                .position(|l| l.edge == edge && l.kind == LaneKind::Road)
         };
         let mut routes = Vec::new();
         for r in &rou.routes {
             let edges: Vec<&str> = r.edges.split_whitespace().collect();
             if edges.len() < 2 {
-                return Err(rou_err(format!("route '{}' needs at least two edges", r.id)));
+                return Err(rou_err(format!(
+                    "route '{}' needs at least two edges",
+                    r.id
+                )));
             }
             let first = road_lane_of_edge(edges[0]).ok_or_else(|| {
-                rou_err(format!("route '{}': edge '{}' has no car lane in the network", r.id, edges[0]))
+                rou_err(format!(
+                    "route '{}': edge '{}' has no car lane in the network",
+                    r.id, edges[0]
+                ))
             })?;
             let mut chain = vec![first];
             for pair in edges.windows(2) {
@@ -356,18 +490,26 @@ impl Map {
                 let con = net
                     .connections
                     .iter()
-                    .find(|c| c.from == pair[0] && c.to == pair[1] && c.from_lane == lanes[cur].index)
+                    .find(|c| {
+                        c.from == pair[0] && c.to == pair[1] && c.from_lane == lanes[cur].index
+                    })
                     .ok_or_else(|| {
-                        rou_err(format!("route '{}': no connection {} -> {} in the network", r.id, pair[0], pair[1]))
+                        rou_err(format!(
+                            "route '{}': no connection {} -> {} in the network",
+                            r.id, pair[0], pair[1]
+                        ))
                     })?;
                 let mut via = con.via.clone();
                 let mut to_lane = con.to_lane;
                 let mut guard = 0;
                 while let Some(v) = via {
-                    let vl = lane_of(&v).ok_or_else(|| net_err(format!("connection via unknown lane {v}")))?;
+                    let vl = lane_of(&v)
+                        .ok_or_else(|| net_err(format!("connection via unknown lane {v}")))?;
                     chain.push(vl);
                     let next = net.connections.iter().find(|c| {
-                        c.from == lanes[vl].edge && c.from_lane == lanes[vl].index && c.to == pair[1]
+                        c.from == lanes[vl].edge
+                            && c.from_lane == lanes[vl].index
+                            && c.to == pair[1]
                     });
                     via = next.and_then(|c| c.via.clone());
                     if let Some(c) = next {
@@ -375,7 +517,10 @@ impl Map {
                     }
                     guard += 1;
                     if guard > 16 {
-                        return Err(net_err(format!("connection chain {} -> {} does not end", pair[0], pair[1])));
+                        return Err(net_err(format!(
+                            "connection chain {} -> {} does not end",
+                            pair[0], pair[1]
+                        )));
                     }
                 }
                 let to = lanes
@@ -393,8 +538,9 @@ impl Map {
                 lane_start.push(acc);
                 acc += lanes[l].shape.length();
             }
-            let internal: Vec<usize> =
-                (0..chain.len()).filter(|&i| lanes[chain[i]].kind == LaneKind::Internal).collect();
+            let internal: Vec<usize> = (0..chain.len())
+                .filter(|&i| lanes[chain[i]].kind == LaneKind::Internal)
+                .collect();
             let (&fi, &li) = internal
                 .first()
                 .zip(internal.last())
@@ -402,35 +548,67 @@ impl Map {
             let link = int_lanes
                 .iter()
                 .position(|id| *id == lanes[chain[fi]].id)
-                .ok_or_else(|| net_err(format!("lane {} is not in junction intLanes", lanes[chain[fi]].id)))?;
-            let (response, _) = requests[link]
-                .ok_or_else(|| net_err(format!("junction {}: no request for link {link}", nj.id)))?;
+                .ok_or_else(|| {
+                    net_err(format!(
+                        "lane {} is not in junction intLanes",
+                        lanes[chain[fi]].id
+                    ))
+                })?;
+            let (response, _) = requests[link].ok_or_else(|| {
+                net_err(format!("junction {}: no request for link {link}", nj.id))
+            })?;
             let right_of_way = (0..int_lanes.len()).all(|j| !vehicle_links[j] || !bit(response, j));
             let center_s = path.project(junction.center).s;
 
             // Window entry/exit from the crossings of the route with the window's sides.
             let c = junction.center;
             let w = window;
-            let corners = [v2(c.x - w, c.y - w), v2(c.x + w, c.y - w), v2(c.x + w, c.y + w), v2(c.x - w, c.y + w)];
-            let mut hits: Vec<f64> =
-                (0..4).flat_map(|i| path.intersections_with_segment(corners[i], corners[(i + 1) % 4])).collect();
+            let corners = [
+                v2(c.x - w, c.y - w),
+                v2(c.x + w, c.y - w),
+                v2(c.x + w, c.y + w),
+                v2(c.x - w, c.y + w),
+            ];
+            let mut hits: Vec<f64> = (0..4)
+                .flat_map(|i| path.intersections_with_segment(corners[i], corners[(i + 1) % 4]))
+                .collect();
             hits.sort_by(f64::total_cmp);
             let inside = |s: f64| {
                 let p = path.point_at(s);
                 (p.x - c.x).abs() <= w && (p.y - c.y).abs() <= w
             };
-            let window_entry_s = if inside(0.0) { 0.0 } else { *hits.first().unwrap_or(&f64::NAN) };
-            let window_exit_s = if inside(path.length()) { path.length() } else { *hits.last().unwrap_or(&f64::NAN) };
-            if !(window_entry_s.is_finite() && window_exit_s.is_finite() && window_exit_s > window_entry_s) {
-                return Err(rou_err(format!("route '{}' does not cross the {w} m window", r.id)));
+            let window_entry_s = if inside(0.0) {
+                0.0
+            } else {
+                *hits.first().unwrap_or(&f64::NAN)
+            };
+            let window_exit_s = if inside(path.length()) {
+                path.length()
+            } else {
+                *hits.last().unwrap_or(&f64::NAN)
+            };
+            if !(window_entry_s.is_finite()
+                && window_exit_s.is_finite()
+                && window_exit_s > window_entry_s)
+            {
+                return Err(rou_err(format!(
+                    "route '{}' does not cross the {w} m window",
+                    r.id
+                )));
             }
 
             let mut rc = Vec::new();
             for (k, cr) in crossings.iter().enumerate() {
                 let centre_line = &lanes[cr.lane].shape;
                 if let Some((s, _)) = path.first_intersection(centre_line) {
-                    let angle = wrap_angle(path.heading_at(s) - centre_line.heading_at(0.0)).sin().abs();
-                    rc.push(RouteCrossing { crossing: k, s, half_extent: cr.width / 2.0 / angle.max(0.2) });
+                    let angle = wrap_angle(path.heading_at(s) - centre_line.heading_at(0.0))
+                        .sin()
+                        .abs();
+                    rc.push(RouteCrossing {
+                        crossing: k,
+                        s,
+                        half_extent: cr.width / 2.0 / angle.max(0.2),
+                    });
                 }
             }
             rc.sort_by(|a, b| a.s.total_cmp(&b.s));
@@ -451,10 +629,20 @@ impl Map {
                 crossings: rc,
             });
         }
+        let dims = vtypes.car.max_with(vtypes.ego);
         for i in 0..routes.len() {
-            let (_, foes) = requests[routes[i].link].unwrap();
-            routes[i].foes =
-                (0..routes.len()).filter(|&j| j != i && bit(foes, routes[j].link)).collect();
+            let (response, foes) = requests[routes[i].link].unwrap();
+            let zones: Vec<Conflict> = (0..routes.len())
+                .filter(|&j| j != i && bit(foes, routes[j].link))
+                .filter_map(|j| {
+                    let c = conflict_zone(&routes[i], &routes[j], j, dims)?;
+                    Some(Conflict {
+                        yields: bit(response, routes[j].link),
+                        ..c
+                    })
+                })
+                .collect();
+            routes[i].foes = zones;
         }
         let ego_route = routes
             .iter()
@@ -477,6 +665,83 @@ impl Map {
             window,
             lane_index,
         })
+    }
+
+    /// A human-readable summary of everything derived from the network.
+    pub fn describe(&self) -> String {
+        use std::fmt::Write;
+        let mut o = String::new();
+        let c = self.junction.center;
+        let _ = writeln!(o, "network {}", self.net_path.display());
+        let _ = writeln!(
+            o,
+            "junction {} at ({:.2}, {:.2}), window ±{} m",
+            self.junction.id, c.x, c.y, self.window
+        );
+        let d = self.vtypes;
+        let _ = writeln!(
+            o,
+            "sizes: ego {}x{} m, car {}x{} m, pedestrian {}x{} m",
+            d.ego.length, d.ego.width, d.car.length, d.car.width, d.ped.length, d.ped.width
+        );
+        for (i, r) in self.routes.iter().enumerate() {
+            let lanes: Vec<&str> = r.lanes.iter().map(|&l| self.lanes[l].id.as_str()).collect();
+            let _ = writeln!(
+                o,
+                "route {:<4} {:<28} length {:6.2} link {} {} stop line {:.2} exit {:.2} window [{:.2}, {:.2}]{}",
+                r.id,
+                lanes.join(" "),
+                r.path.length(),
+                r.link,
+                if r.right_of_way {
+                    "priority"
+                } else {
+                    "yields  "
+                },
+                r.stop_line_s,
+                r.junction_exit_s,
+                r.window_entry_s,
+                r.window_exit_s,
+                if i == self.ego_route { "  (ego)" } else { "" }
+            );
+            for f in &r.foes {
+                let _ = writeln!(
+                    o,
+                    "    conflict with {:<4} here [{:.2}, {:.2}], on it [{:.2}, {:.2}]{}",
+                    self.routes[f.foe].id,
+                    f.start,
+                    f.end,
+                    f.foe_start,
+                    f.foe_end,
+                    if f.yields { ", yields to it" } else { "" }
+                );
+            }
+            for rc in &r.crossings {
+                let _ = writeln!(
+                    o,
+                    "    crosses {} at {:.2} (±{:.2})",
+                    self.crossings[rc.crossing].id, rc.s, rc.half_extent
+                );
+            }
+        }
+        for cr in &self.crossings {
+            let a = cr.path.points()[0];
+            let b = *cr.path.points().last().unwrap();
+            let _ = writeln!(
+                o,
+                "crossing {} width {:.2} path ({:.2}, {:.2}) -> ({:.2}, {:.2}) length {:.2}, road part [{:.2}, {:.2}]",
+                cr.id,
+                cr.width,
+                a.x,
+                a.y,
+                b.x,
+                b.y,
+                cr.path.length(),
+                cr.road_start,
+                cr.road_end
+            );
+        }
+        o
     }
 
     pub fn lane(&self, id: &str) -> Option<&Lane> {
@@ -521,7 +786,11 @@ impl Map {
             if wrap_angle(heading - route.path.heading_at(f.s)).abs() > ROUTE_MATCH_HEADING {
                 continue;
             }
-            out.push(RouteMatch { route: r, s: f.s, t: f.t });
+            out.push(RouteMatch {
+                route: r,
+                s: f.s,
+                t: f.t,
+            });
         }
     }
 
@@ -534,8 +803,14 @@ impl Map {
                 continue;
             }
             if best.is_none_or(|b| f.t.abs() < b.t.abs()) {
-                let along = crate::geometry::unit(c.path.heading_at(f.s)).dot(&crate::geometry::unit(heading));
-                best = Some(CrossingMatch { crossing: k, s: f.s, t: f.t, dir: if along >= 0.0 { 1.0 } else { -1.0 } });
+                let along = crate::geometry::unit(c.path.heading_at(f.s))
+                    .dot(&crate::geometry::unit(heading));
+                best = Some(CrossingMatch {
+                    crossing: k,
+                    s: f.s,
+                    t: f.t,
+                    dir: if along >= 0.0 { 1.0 } else { -1.0 },
+                });
             }
         }
         best
@@ -555,7 +830,10 @@ mod tests {
 
     #[test]
     fn shapes_parse() {
-        assert_eq!(parse_shape("1,2 3.5,-4").unwrap(), vec![v2(1.0, 2.0), v2(3.5, -4.0)]);
+        assert_eq!(
+            parse_shape("1,2 3.5,-4").unwrap(),
+            vec![v2(1.0, 2.0), v2(3.5, -4.0)]
+        );
         assert!(parse_shape("1;2").is_none());
     }
 }

@@ -43,7 +43,10 @@ impl PolicyKind {
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "rule-based" => Ok(PolicyKind::RuleBased),
-            _ => Err(Error::UnknownPolicy { name: s.into(), valid: Self::VALID.into() }),
+            _ => Err(Error::UnknownPolicy {
+                name: s.into(),
+                valid: Self::VALID.into(),
+            }),
         }
     }
 

@@ -31,14 +31,24 @@ pub struct MirrorWorld {
 
 impl MirrorWorld {
     pub fn new(map: Arc<Map>, params: Params, scenario: Scenario) -> Self {
-        let ego = Self::ego_at(&map, map.ego().stop_line_s - map.vtypes.ego.length / 2.0, 0.0);
+        let ego = Self::ego_at(
+            &map,
+            map.ego().stop_line_s - map.vtypes.ego.length / 2.0,
+            0.0,
+        );
         let accel_noise = Normal::new(0.0, params.car_accel_noise.max(0.0)).expect("finite noise");
         MirrorWorld {
             map,
             params,
             scenario,
             rng: rng(0, Stream::World),
-            scene: Scene { step: 0, ego, cars: vec![], pedestrians: vec![], obstacles: vec![] },
+            scene: Scene {
+                step: 0,
+                ego,
+                cars: vec![],
+                pedestrians: vec![],
+                obstacles: vec![],
+            },
             outcome: Outcome::Running,
             next_id: 1,
             accel_noise,
@@ -55,14 +65,25 @@ impl MirrorWorld {
 
     fn ego_at(map: &Map, s: f64, speed: f64) -> EgoState {
         let (pos, heading) = map.ego().pose(s);
-        EgoState { s, speed, pos, heading }
+        EgoState {
+            s,
+            speed,
+            pos,
+            heading,
+        }
     }
 
     fn car_on(&mut self, route: RouteId, s: f64, speed: f64) -> Car {
         let (pos, heading) = self.map.routes[route].pose(s);
         let id = self.next_id;
         self.next_id += 1;
-        Car { id, pos, heading, speed, route: Some((route, s)) }
+        Car {
+            id,
+            pos,
+            heading,
+            speed,
+            route: Some((route, s)),
+        }
     }
 
     /// Whether a car may be placed at (route, s) without overlapping or crowding another vehicle.
@@ -70,23 +91,49 @@ impl MirrorWorld {
         let (p, _) = self.map.routes[route].pose(s);
         let clearance = self.map.vtypes.car.length + self.params.spawn_gap;
         (self.scene.ego.pos - p).norm() > clearance
-            && self.scene.cars.iter().all(|c| (c.pos - p).norm() > clearance)
+            && self
+                .scene
+                .cars
+                .iter()
+                .all(|c| (c.pos - p).norm() > clearance)
     }
 
     fn pedestrian_on(&mut self, crossing: usize, s: f64, dir: f64, speed: f64) -> Pedestrian {
         let c = &self.map.crossings[crossing];
         let half = (c.width / 2.0 - self.params.pedestrian.lateral_margin).max(0.0);
-        let t = if half > 0.0 { self.rng.random_range(-half..=half) } else { 0.0 };
-        let on = OnCrossing { crossing, s, t, dir };
+        let t = if half > 0.0 {
+            self.rng.random_range(-half..=half)
+        } else {
+            0.0
+        };
+        let on = OnCrossing {
+            crossing,
+            s,
+            t,
+            dir,
+        };
         let (pos, heading) = Self::pedestrian_pose(&self.map, on);
         let id = self.next_id;
         self.next_id += 1;
-        Pedestrian { id, pos, heading, speed, on: Some(on) }
+        Pedestrian {
+            id,
+            pos,
+            heading,
+            speed,
+            on: Some(on),
+        }
     }
 
     fn pedestrian_pose(map: &Map, on: OnCrossing) -> (crate::geometry::Vec2, f64) {
         let (pos, h) = map.crossings[on.crossing].path.to_world(on.s, on.t);
-        (pos, if on.dir >= 0.0 { h } else { crate::geometry::wrap_angle(h + std::f64::consts::PI) })
+        (
+            pos,
+            if on.dir >= 0.0 {
+                h
+            } else {
+                crate::geometry::wrap_angle(h + std::f64::consts::PI)
+            },
+        )
     }
 
     fn random_speed(&mut self, (lo, hi): (u32, u32)) -> f64 {
@@ -104,7 +151,9 @@ impl MirrorWorld {
         } else {
             len
         };
-        let v = self.rng.random_range(0.0..=self.params.pedestrian.v_spawn_max);
+        let v = self
+            .rng
+            .random_range(0.0..=self.params.pedestrian.v_spawn_max);
         let p = self.pedestrian_on(k, s, dir, v);
         self.scene.pedestrians.push(p);
     }
@@ -125,7 +174,10 @@ impl MirrorWorld {
             InitialCars::None => {}
             InitialCars::One { routes, speeds } => {
                 let id = routes[self.rng.random_range(0..routes.len())];
-                let r = self.map.route_by_id(id).expect("scenario routes exist in the route file");
+                let r = self
+                    .map
+                    .route_by_id(id)
+                    .expect("scenario routes exist in the route file");
                 let route = &self.map.routes[r];
                 let span = (route.stop_line_s - route.window_entry_s).floor() as u32;
                 let s = route.window_entry_s + f64::from(self.rng.random_range(0..=span));
@@ -142,7 +194,8 @@ impl MirrorWorld {
                     let r = routes[self.rng.random_range(0..routes.len())];
                     let route = &self.map.routes[r];
                     let steps = ((route.window_exit_s - route.window_entry_s) / 0.5).floor() as u32;
-                    let s = route.window_entry_s + 0.5 * f64::from(self.rng.random_range(0..=steps));
+                    let s =
+                        route.window_entry_s + 0.5 * f64::from(self.rng.random_range(0..=steps));
                     let v = self.random_speed(self.scenario.birth_speeds);
                     if self.has_room(r, s) {
                         let car = self.car_on(r, s, v);
@@ -183,7 +236,11 @@ impl World for MirrorWorld {
         self.next_id = 1;
         self.scene = Scene {
             step: 0,
-            ego: Self::ego_at(&self.map, self.map.ego().stop_line_s - self.map.vtypes.ego.length / 2.0, 0.0),
+            ego: Self::ego_at(
+                &self.map,
+                self.map.ego().stop_line_s - self.map.vtypes.ego.length / 2.0,
+                0.0,
+            ),
             cars: vec![],
             pedestrians: vec![],
             obstacles: vec![],
@@ -217,7 +274,14 @@ impl World for MirrorWorld {
         ego.heading = heading;
 
         for (car, a) in self.scene.cars.iter_mut().zip(car_accels) {
-            let a = a + self.accel_noise.sample(&mut self.rng);
+            // A car holding its brake at standstill does not creep; otherwise the rule's
+            // acceleration gets Gaussian noise (paper §III-A).
+            let noise = self.accel_noise.sample(&mut self.rng);
+            let a = if car.speed <= 0.0 && a <= 0.0 {
+                a
+            } else {
+                a + noise
+            };
             let (route, s) = car.route.expect("mirror cars know their route");
             car.speed = (car.speed + a * dt).clamp(0.0, p.speed_limit);
             let s = s + car.speed * dt;
@@ -243,9 +307,12 @@ impl World for MirrorWorld {
             s - car_len / 2.0 <= map.routes[r].window_exit_s
         });
         self.scene.pedestrians.retain(|ped| {
-            ped.on.is_some_and(|on| on.s >= 0.0 && on.s <= map.crossings[on.crossing].path.length())
+            ped.on
+                .is_some_and(|on| on.s >= 0.0 && on.s <= map.crossings[on.crossing].path.length())
         });
-        if self.scene.cars.len() < self.scenario.max_cars && self.rng.random_bool(self.scenario.car_birth) {
+        if self.scene.cars.len() < self.scenario.max_cars
+            && self.rng.random_bool(self.scenario.car_birth)
+        {
             self.spawn_car_at_entry();
         }
         if self.scene.pedestrians.len() < self.scenario.max_pedestrians

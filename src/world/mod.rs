@@ -32,7 +32,10 @@ impl WorldKind {
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "mirror" => Ok(WorldKind::Mirror),
-            _ => Err(Error::UnknownWorld { name: s.into(), valid: Self::VALID.into() }),
+            _ => Err(Error::UnknownWorld {
+                name: s.into(),
+                valid: Self::VALID.into(),
+            }),
         }
     }
 
