@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 
-<!-- generated on 2026-12-14T14:36:12.685640+00:00 by Eclipse SUMO netconvert 1.28.0
+<!-- generated on 2026-12-14T14:52:31.673487+00:00 by Eclipse SUMO netconvert 1.28.0
 <netconvertConfiguration xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" xsi:noNamespaceSchemaLocation="http://sumo.dlr.de/xsd/netconvertConfiguration.xsd">
 
     <input>
@@ -10,7 +10,7 @@
     </input>
 
     <output>
-        <output-file value="/work/main/nets/t_intersection.net.xml"/>
+        <output-file value="t_intersection.net.xml"/>
         <output.street-names value="false"/>
     </output>
 

@@ -7,7 +7,8 @@ VENV="${VENV:-$ROOT/.venv}"
 "$ROOT/scripts/setup-sumo.sh" >/dev/null
 OUT="${1:-$ROOT/nets/t_intersection.net.xml}"
 OUT="$(cd "$(dirname "$OUT")" && pwd)/$(basename "$OUT")"
-cd "$ROOT/nets"   # relative input paths keep the generated header machine-independent
+cd "$ROOT/nets"   # relative paths keep the generated header machine-independent
+case "$OUT" in "$ROOT/nets/"*) OUT="${OUT#"$ROOT/nets/"}" ;; esac
 "$VENV/bin/netconvert" \
   --node-files t_intersection.nod.xml --edge-files t_intersection.edg.xml --connection-files t_intersection.con.xml \
   --default.crossing-width 3.0 --no-turnarounds true --offset.disable-normalization true \

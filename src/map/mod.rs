@@ -232,7 +232,7 @@ pub struct Map {
 }
 
 /// Lateral tolerance beyond a lane's half-width for matching a vehicle to a route (m).
-const ROUTE_MATCH_TOLERANCE: f64 = 1.5;
+const ROUTE_MATCH_TOLERANCE: f64 = 1.0;
 /// Largest heading difference for matching a vehicle to a route (rad).
 const ROUTE_MATCH_HEADING: f64 = std::f64::consts::FRAC_PI_3;
 
@@ -294,7 +294,7 @@ impl Map {
             quick_xml::de::from_str(net_text).map_err(|e| net_err(format!("XML: {e}")))?;
         let rou: net::RoutesFile =
             quick_xml::de::from_str(rou_text).map_err(|e| rou_err(format!("XML: {e}")))?;
-        if !(window > 0.0) {
+        if window.is_nan() || window <= 0.0 {
             return Err(Error::InvalidArgument(format!(
                 "window must be positive, got {window}"
             )));

@@ -1,0 +1,181 @@
+//! The command line on real files, and its errors on bad input.
+
+use std::process::Command;
+
+fn safeturn(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_safeturn"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+#[test]
+fn eval_writes_the_json_contract() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sub/eval.json");
+    let (ok, stdout, stderr) = safeturn(&[
+        "eval",
+        "--world",
+        "mirror",
+        "--scenario",
+        "a,e",
+        "--policy",
+        "rule-based",
+        "--episodes",
+        "50",
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("steps to goal") && stdout.lines().count() >= 3,
+        "{stdout}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let recs = v.as_array().unwrap();
+    assert_eq!(recs.len(), 2);
+    assert_eq!(recs[0]["scenario"], "a");
+    assert_eq!(recs[1]["scenario"], "e");
+    assert_eq!(recs[0]["episodes"], 50);
+    assert_eq!(recs[0]["seed"], 3);
+    assert_eq!(recs[0]["world"], "mirror");
+    assert_eq!(recs[0]["policy"], "rule-based");
+    assert!(
+        !out.with_extension("json.tmp").exists(),
+        "no temporary file left behind"
+    );
+}
+
+#[test]
+fn run_writes_a_trace_with_one_row_per_step_and_entity() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("t.csv");
+    let (ok, stdout, stderr) = safeturn(&[
+        "run",
+        "--world",
+        "mirror",
+        "--scenario",
+        "c",
+        "--policy",
+        "rule-based",
+        "--seed",
+        "2",
+        "--trace",
+        trace.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "step,time_s,kind,id,x,y,heading,speed,route,s,ego_accel"
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let steps: u32 = stdout
+        .split("after ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let ego_rows = rows.iter().filter(|r| r[2] == "ego").count() as u32;
+    assert_eq!(
+        ego_rows,
+        steps + 1,
+        "one ego row per step plus the final state"
+    );
+    assert!(rows.iter().any(|r| r[2] == "car") && rows.iter().any(|r| r[2] == "pedestrian"));
+}
+
+#[test]
+fn bad_input_gets_a_clear_error() {
+    let cases: &[(&[&str], &[&str])] = &[
+        (
+            &["eval", "--scenario", "z"],
+            &["unknown scenario 'z'", "a, b, c, d, e, all"],
+        ),
+        (
+            &["eval", "--policy", "magic"],
+            &["unknown policy 'magic'", "rule-based"],
+        ),
+        (
+            &["eval", "--world", "moon"],
+            &["unknown world 'moon'", "mirror"],
+        ),
+        (
+            &["eval", "--episodes", "0"],
+            &["--episodes must be at least 1"],
+        ),
+        (
+            &["run", "--net", "/nonexistent/x.net.xml"],
+            &["cannot read /nonexistent/x.net.xml"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let (ok, _, stderr) = safeturn(args);
+        assert!(!ok, "{args:?} must fail");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+        for n in *needles {
+            assert!(stderr.contains(n), "{args:?}: expected '{n}' in: {stderr}");
+        }
+    }
+}
+
+#[test]
+fn malformed_networks_name_the_file_and_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = std::fs::read_to_string(safeturn::map::Map::default_paths().0).unwrap();
+    let cases = [
+        (
+            "truncated.net.xml",
+            good[..good.len() / 2].to_string(),
+            "XML",
+        ),
+        (
+            "nojunction.net.xml",
+            good.replace("intLanes=\":C_0_0", "intLanesX=\":C_0_0"),
+            "no junction with internal lanes",
+        ),
+        (
+            "badshape.net.xml",
+            good.replacen("shape=\"7.00,1.50 -7.00,1.50\"", "shape=\"7.00;1.50\"", 1),
+            "unreadable shape",
+        ),
+        ("empty.net.xml", "<net></net>".to_string(), "no <edge>"),
+    ];
+    for (name, text, needle) in cases {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        let (ok, _, stderr) =
+            safeturn(&["eval", "--episodes", "1", "--net", path.to_str().unwrap()]);
+        assert!(!ok && !stderr.contains("panicked"), "{name}: {stderr}");
+        assert!(
+            stderr.contains(path.to_str().unwrap()) && stderr.contains(needle),
+            "{name}: {stderr}"
+        );
+        assert!(
+            stderr.contains("scripts/build-net.sh"),
+            "says how to fix: {stderr}"
+        );
+    }
+}
+
+#[test]
+fn map_command_describes_the_network() {
+    let (ok, stdout, _) = safeturn(&["map"]);
+    assert!(ok);
+    assert!(
+        stdout.contains("route ego") && stdout.contains("C_c1") && stdout.contains("yields to it"),
+        "{stdout}"
+    );
+}

@@ -1,0 +1,180 @@
+//! The map against the committed SUMO network: lanes, crossings, routes, priorities, Frenet.
+
+use rand::{RngExt, SeedableRng};
+use safeturn::geometry::v2;
+use safeturn::map::{LaneKind, Map};
+
+fn map() -> Map {
+    Map::load_default().expect("committed net loads")
+}
+
+#[test]
+fn lanes_have_netconvert_lengths_and_widths() {
+    let m = map();
+    for id in ["S2C_1", "C2S_1", "W2C_1", "C2W_1", "E2C_1", "C2E_1"] {
+        let l = m.lane(id).unwrap();
+        assert_eq!(l.kind, LaneKind::Road, "{id}");
+        assert!((l.length - 43.0).abs() < 1e-9, "{id} length {}", l.length);
+        assert!((l.width - 3.0).abs() < 1e-9, "{id} width");
+    }
+    assert_eq!(m.lane("S2C_0").unwrap().kind, LaneKind::Sidewalk);
+    // Internal lanes: the shape's arc length matches netconvert's length attribute.
+    for id in [":C_0_0", ":C_1_0", ":C_2_0", ":C_3_0", ":C_4_0", ":C_5_0"] {
+        let l = m.lane(id).unwrap();
+        assert_eq!(l.kind, LaneKind::Internal);
+        assert!(
+            (l.shape.length() - l.length).abs() < 0.02,
+            "{id}: {} vs {}",
+            l.shape.length(),
+            l.length
+        );
+    }
+    assert!((m.lane(":C_3_0").unwrap().length - 13.71).abs() < 1e-9);
+}
+
+#[test]
+fn three_crossings_one_per_arm() {
+    let m = map();
+    assert_eq!(m.crossings.len(), 3);
+    let centre = |id: &str| {
+        let c = &m.crossings[m.crossing_by_id(id).unwrap()];
+        let mid = c.path.point_at(c.path.length() / 2.0);
+        (mid, c.width, c.road_end - c.road_start)
+    };
+    let (east, w, road) = centre("C_c0");
+    assert!(
+        (east - v2(5.5, 0.0)).norm() < 1e-9 && (w - 3.0).abs() < 1e-9 && (road - 6.0).abs() < 1e-9
+    );
+    let (south, _, _) = centre("C_c1");
+    assert!((south - v2(0.0, -5.5)).norm() < 1e-9);
+    let (west, _, _) = centre("C_c2");
+    assert!((west - v2(-5.5, 0.0)).norm() < 1e-9);
+    // Paths are extended over the 2 m sidewalks at both ends.
+    for c in &m.crossings {
+        assert!(
+            (c.road_start - 2.0).abs() < 1e-9 && (c.path.length() - 10.0).abs() < 1e-9,
+            "{}",
+            c.id
+        );
+    }
+}
+
+#[test]
+fn routes_are_continuous_chains_of_lanes() {
+    let m = map();
+    let ids: Vec<&str> = m.routes.iter().map(|r| r.id.as_str()).collect();
+    assert_eq!(ids, ["ego", "EW", "ES", "WE", "WS"]);
+    let ego = m.ego();
+    let lanes: Vec<&str> = ego.lanes.iter().map(|&l| m.lanes[l].id.as_str()).collect();
+    assert_eq!(lanes, ["S2C_1", ":C_3_0", "C2W_1"]);
+    for r in &m.routes {
+        for w in r.lanes.windows(2) {
+            let end = *m.lanes[w[0]].shape.points().last().unwrap();
+            let start = m.lanes[w[1]].shape.points()[0];
+            assert!(
+                (end - start).norm() < 1e-9,
+                "route {} breaks between lanes",
+                r.id
+            );
+        }
+        let total: f64 = r.lanes.iter().map(|&l| m.lanes[l].shape.length()).sum();
+        assert!((r.path.length() - total).abs() < 1e-9, "route {}", r.id);
+        for (i, &l) in r.lanes.iter().enumerate() {
+            assert_eq!(r.lane_at(r.lane_start[i] + 0.01), l);
+        }
+    }
+}
+
+#[test]
+fn ego_start_stop_line_and_goal_come_from_the_net() {
+    let m = map();
+    let ego = m.ego();
+    let (stop, _) = ego.pose(ego.stop_line_s);
+    assert!(
+        (stop - v2(1.5, -7.0)).norm() < 1e-9,
+        "stop line at the end of S2C_1: {stop:?}"
+    );
+    let (goal, h) = ego.pose(ego.window_exit_s);
+    assert!(
+        (goal - v2(-30.0, 1.5)).norm() < 1e-9,
+        "goal 30 m west of the centre: {goal:?}"
+    );
+    assert!(
+        (h.abs() - std::f64::consts::PI).abs() < 1e-9,
+        "westbound at the goal"
+    );
+}
+
+#[test]
+fn priorities_and_conflicts_follow_the_junction_request_matrix() {
+    let m = map();
+    let r = |id: &str| &m.routes[m.route_by_id(id).unwrap()];
+    // Main-road straight and right-turn traffic has priority; the left turns yield.
+    assert!(r("EW").right_of_way && r("WE").right_of_way && r("WS").right_of_way);
+    assert!(!r("ES").right_of_way && !r("ego").right_of_way);
+    let yields_to = |a: &str| {
+        let mut v: Vec<&str> = r(a)
+            .foes
+            .iter()
+            .filter(|c| c.yields)
+            .map(|c| m.routes[c.foe].id.as_str())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(yields_to("ego"), ["ES", "EW", "WE"]);
+    assert_eq!(yields_to("ES"), ["WE", "WS"]);
+    assert!(yields_to("EW").is_empty());
+    // The ego crosses the south crossing right after its stop line and the west one at the end.
+    let ego = m.ego();
+    let crossed: Vec<&str> = ego
+        .crossings
+        .iter()
+        .map(|c| m.crossings[c.crossing].id.as_str())
+        .collect();
+    assert_eq!(crossed, ["C_c1", "C_c2"]);
+    assert!((ego.crossings[0].s - ego.crossings[0].half_extent - ego.stop_line_s).abs() < 0.05);
+}
+
+#[test]
+fn frenet_round_trip_on_every_route() {
+    let m = map();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    for r in &m.routes {
+        for _ in 0..2000 {
+            let s = rng.random_range(0.0..r.path.length());
+            let t = rng.random_range(-1.4..1.4);
+            let (p, _) = r.path.to_world(s, t);
+            let f = r.path.project(p);
+            let (q, _) = r.path.to_world(f.s, f.t);
+            assert!(
+                (p - q).norm() < 1e-9,
+                "route {} s {s} t {t}: {p:?} vs {q:?}",
+                r.id
+            );
+            // Away from the turn's corners the coordinates themselves come back.
+            let straight = !(r.stop_line_s - 3.0..r.junction_exit_s + 3.0).contains(&s);
+            if straight && t.abs() < 0.5 {
+                assert!(
+                    (f.s - s).abs() < 1e-9 && (f.t - t).abs() < 1e-9,
+                    "route {} s {s}",
+                    r.id
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn route_matching_is_conservative_about_the_unknown_route() {
+    let m = map();
+    let mut out = Vec::new();
+    // A westbound car east of the junction could go straight or turn left.
+    m.match_car_routes(v2(20.0, 1.5), std::f64::consts::PI, &mut out);
+    let mut ids: Vec<&str> = out.iter().map(|x| m.routes[x.route].id.as_str()).collect();
+    ids.sort();
+    assert_eq!(ids, ["ES", "EW"]);
+    // Heading the wrong way matches nothing.
+    m.match_car_routes(v2(20.0, 1.5), 0.0, &mut out);
+    assert!(out.is_empty());
+}

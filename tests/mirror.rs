@@ -1,0 +1,215 @@
+//! The mirror simulator and the batch evaluator end to end.
+
+use std::sync::Arc;
+
+use safeturn::eval::{self, run_episode};
+use safeturn::map::Map;
+use safeturn::params::Params;
+use safeturn::policy::{PolicyKind, RuleBased};
+use safeturn::scenario::Scenario;
+use safeturn::scene::Outcome;
+use safeturn::world::{MirrorWorld, World};
+
+fn trajectory(seed: u64, scenario: &str) -> (Vec<String>, Outcome) {
+    let map = Arc::new(Map::load_default().unwrap());
+    let params = Params::default();
+    let mut w = MirrorWorld::new(map, params, Scenario::get(scenario).unwrap());
+    let mut rows = Vec::new();
+    let (outcome, _) = run_episode(&mut w, &mut RuleBased, &params, seed, |scene, a| {
+        rows.push(format!("{a} {:?}", scene));
+    })
+    .unwrap();
+    (rows, outcome)
+}
+
+#[test]
+fn same_seed_same_trajectory() {
+    let (a, oa) = trajectory(42, "e");
+    let (b, ob) = trajectory(42, "e");
+    assert!(a.len() > 10);
+    assert_eq!(oa, ob);
+    assert_eq!(a, b, "identical scenes and actions step by step");
+    let (c, _) = trajectory(43, "e");
+    assert_ne!(a, c, "another seed gives another episode");
+}
+
+#[test]
+fn reset_reproduces_an_episode_after_another_one() {
+    let map = Arc::new(Map::load_default().unwrap());
+    let params = Params::default();
+    let mut w = MirrorWorld::new(map, params, Scenario::get("c").unwrap());
+    let run = |w: &mut MirrorWorld, seed| {
+        let mut steps = Vec::new();
+        run_episode(w, &mut RuleBased, &params, seed, |s, _| {
+            steps.push(format!("{s:?}"))
+        })
+        .unwrap();
+        steps
+    };
+    let first = run(&mut w, 7);
+    let _ = run(&mut w, 8);
+    assert_eq!(first, run(&mut w, 7));
+}
+
+#[test]
+fn episodes_start_as_the_scenarios_say() {
+    let map = Arc::new(Map::load_default().unwrap());
+    let params = Params::default();
+    for name in ["a", "b", "c", "d", "e"] {
+        let sc = Scenario::get(name).unwrap();
+        let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
+        for seed in 0..200 {
+            w.reset(seed).unwrap();
+            let s = w.scene();
+            assert_eq!(
+                w.outcome(),
+                Outcome::Running,
+                "{name} seed {seed} starts running"
+            );
+            assert_eq!(s.ego.speed, 0.0);
+            let front = s.ego.s + map.vtypes.ego.length / 2.0;
+            assert!(
+                (front - map.ego().stop_line_s).abs() < 1e-9,
+                "front bumper on the stop line"
+            );
+            assert!(s.cars.len() <= sc.max_cars && s.pedestrians.len() <= sc.max_pedestrians);
+            if name == "d" {
+                assert_eq!(s.cars.len(), 1);
+                assert_eq!(map.routes[s.cars[0].route.unwrap().0].id, "ES");
+            }
+            if name == "a" || name == "b" {
+                let id = &map.routes[s.cars[0].route.unwrap().0].id;
+                assert!(id == "EW" || id == "WE", "{id}");
+            }
+            if name == "c" {
+                assert_eq!((s.cars.len(), s.pedestrians.len()), (1, 1));
+            }
+        }
+    }
+}
+
+#[test]
+fn flows_appear_at_the_rate_of_scenario_e() {
+    let map = Arc::new(Map::load_default().unwrap());
+    let params = Params::default();
+    let sc = Scenario::get("e").unwrap();
+    let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
+    let (mut car_chances, mut cars_new, mut ped_chances, mut peds_new) = (0, 0, 0, 0);
+    for seed in 0..40 {
+        w.reset(seed).unwrap();
+        let mut known: std::collections::HashSet<u32> = w
+            .scene()
+            .cars
+            .iter()
+            .map(|c| c.id)
+            .chain(w.scene().pedestrians.iter().map(|p| p.id))
+            .collect();
+        while !w.outcome().is_terminal() {
+            let (nc, np) = (w.scene().cars.len(), w.scene().pedestrians.len());
+            w.step(-4.0).unwrap(); // the ego stays at the stop line: the episode times out
+            let s = w.scene();
+            // Chances exist where the capacity is not reached after this step's departures.
+            car_chances += usize::from(nc < sc.max_cars);
+            ped_chances += usize::from(np < sc.max_pedestrians);
+            for c in &s.cars {
+                if known.insert(c.id) {
+                    cars_new += 1;
+                    let (r, at) = c.route.unwrap();
+                    assert_eq!(
+                        at, map.routes[r].window_entry_s,
+                        "cars appear where their route enters the window"
+                    );
+                }
+            }
+            for p in &s.pedestrians {
+                if known.insert(p.id) {
+                    peds_new += 1;
+                    let on = p.on.unwrap();
+                    let len = map.crossings[on.crossing].path.length();
+                    assert!(
+                        on.s == 0.0 || on.s == len,
+                        "pedestrians appear at an end of a crossing"
+                    );
+                }
+            }
+            assert!(s.cars.len() <= sc.max_cars && s.pedestrians.len() <= sc.max_pedestrians);
+        }
+        assert_eq!(w.outcome(), Outcome::Timeout);
+    }
+    // About 0.1 per step whenever there is capacity (cars also need room at the entry).
+    let car_rate = cars_new as f64 / car_chances as f64;
+    let ped_rate = peds_new as f64 / ped_chances as f64;
+    assert!(
+        car_rate > 0.07 && car_rate < 0.115,
+        "car appearance rate {car_rate} over {car_chances}"
+    );
+    assert!(
+        ped_rate > 0.08 && ped_rate < 0.115,
+        "pedestrian appearance rate {ped_rate} over {ped_chances}"
+    );
+}
+
+#[test]
+fn rule_based_is_collision_free_with_perfect_observation_in_c_and_d() {
+    let map = Arc::new(Map::load_default().unwrap());
+    let params = Params::default();
+    let pb = indicatif::ProgressBar::hidden();
+    for name in ["c", "d"] {
+        let sc = Scenario::get(name).unwrap();
+        let (_, rec) =
+            eval::evaluate(&map, &params, &sc, PolicyKind::RuleBased, 500, 3, &pb).unwrap();
+        assert_eq!(rec.collision_rate, 0.0, "{name}");
+        assert!(rec.goal_rate > 0.95, "{name}: {}", rec.goal_rate);
+        assert!(
+            rec.steps_mean > 60.0 && rec.steps_mean < 250.0,
+            "{name}: {}",
+            rec.steps_mean
+        );
+    }
+}
+
+#[test]
+fn one_and_two_threads_give_identical_json() {
+    let map = Arc::new(Map::load_default().unwrap());
+    let params = Params::default();
+    let pb = indicatif::ProgressBar::hidden();
+    let run = |threads| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut recs = Vec::new();
+        let mut episodes = Vec::new();
+        for sc in Scenario::parse_list("all").unwrap() {
+            let (eps, mut rec) = pool
+                .install(|| eval::evaluate(&map, &params, &sc, PolicyKind::RuleBased, 300, 11, &pb))
+                .unwrap();
+            rec.wall_s = 0.0; // the only field that may differ
+            recs.push(rec);
+            episodes.push(eps);
+        }
+        (serde_json::to_string_pretty(&recs).unwrap(), episodes)
+    };
+    let (one, e1) = run(1);
+    let (two, e2) = run(2);
+    assert_eq!(e1, e2, "per-episode outcomes");
+    assert_eq!(one, two);
+    let v: serde_json::Value = serde_json::from_str(&one).unwrap();
+    let rec = &v[0];
+    for field in [
+        "scenario",
+        "policy",
+        "world",
+        "episodes",
+        "seed",
+        "steps_mean",
+        "steps_se",
+        "collision_rate",
+        "collision_se",
+        "collision_upper95",
+        "timeout_rate",
+        "wall_s",
+    ] {
+        assert!(rec.get(field).is_some(), "JSON field {field}");
+    }
+}
