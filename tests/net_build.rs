@@ -9,15 +9,46 @@ fn body(xml: &str) -> &str {
     &xml[end..]
 }
 
+/// Whether the pinned SUMO is installed; under CI it must be.
+fn sumo_installed(root: &Path) -> bool {
+    if root.join(".venv/bin/netconvert").exists() {
+        return true;
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "SUMO is not installed in .venv: run scripts/setup-sumo.sh (CI must install it)"
+    );
+    eprintln!("skipped: SUMO not installed here; run scripts/setup-sumo.sh");
+    false
+}
+
+#[test]
+fn sumo_loads_the_network_and_the_base_configuration() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    if !sumo_installed(root) {
+        return;
+    }
+    let out = Command::new(root.join(".venv/bin/sumo"))
+        .args(["-c", "sumo/t_intersection.sumocfg", "--end", "2"])
+        .current_dir(root)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "{text}");
+    assert!(
+        !text.contains("Error") && !text.contains("Warning"),
+        "{text}"
+    );
+}
+
 #[test]
 fn committed_net_matches_a_fresh_netconvert_build() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    if !root.join(".venv/bin/netconvert").exists() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "SUMO is not installed in .venv: run scripts/setup-sumo.sh (CI must install it)"
-        );
-        eprintln!("skipped: SUMO not installed here; run scripts/setup-sumo.sh");
+    if !sumo_installed(root) {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
