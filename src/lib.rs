@@ -6,6 +6,7 @@
 //! [`policy::Policy`] picks one of the discrete ego accelerations.
 
 pub mod behavior;
+pub mod checker;
 pub mod error;
 pub mod eval;
 pub mod geometry;

@@ -4,11 +4,12 @@ use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
 
+use safeturn::checker::{self, CheckerParams, PsTable, Resolution};
 use safeturn::error::{Error, Result};
 use safeturn::eval::{self, EvalRecord};
 use safeturn::map::Map;
 use safeturn::params::Params;
-use safeturn::policy::PolicyKind;
+use safeturn::policy::{PolicyContext, PolicyKind};
 use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
 use safeturn::world::{MirrorWorld, WorldKind};
@@ -40,6 +41,58 @@ impl MapArgs {
     }
 }
 
+#[derive(Args, Clone)]
+struct TableArgs {
+    /// Grid of the model checker: paper (2 m, 2 m/s, pedestrians 1 m) or coarse (for tests).
+    #[arg(long, default_value = "paper")]
+    resolution: String,
+    /// Directory of cached P_S tables.
+    #[arg(long, default_value_os_t = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("cache"))]
+    tables: PathBuf,
+}
+
+impl TableArgs {
+    fn checker(&self) -> Result<CheckerParams> {
+        let res = match self.resolution.as_str() {
+            "paper" => Resolution::PAPER,
+            "coarse" => Resolution::COARSE,
+            other => {
+                return Err(Error::InvalidArgument(format!(
+                    "unknown resolution '{other}'; valid: paper, coarse"
+                )));
+            }
+        };
+        Ok(CheckerParams {
+            res,
+            ..CheckerParams::default()
+        })
+    }
+
+    /// The policies' context: the P_S table if one of them needs it.
+    fn context(
+        &self,
+        map: &Map,
+        params: &Params,
+        policies: &[PolicyKind],
+    ) -> Result<PolicyContext> {
+        if !policies.iter().any(|p| p.needs_table()) {
+            return Ok(PolicyContext::default());
+        }
+        let checker = self.checker()?;
+        let cached = PsTable::cache_path(&self.tables, map, params, &checker)?.exists();
+        if !cached {
+            eprintln!(
+                "building the P_S table (cached in {} for later runs)",
+                self.tables.display()
+            );
+        }
+        let (table, _) = PsTable::load_or_build(&self.tables, map, params, &checker, true)?;
+        Ok(PolicyContext {
+            table: Some(std::sync::Arc::new(table)),
+        })
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Evaluate policies on scenarios, many episodes in parallel; prints a table and writes JSON.
@@ -64,6 +117,18 @@ enum Command {
         out: Option<PathBuf>,
         #[command(flatten)]
         map: MapArgs,
+        #[command(flatten)]
+        table: TableArgs,
+    },
+    /// Build (or load from the cache) the model checker's P_S table and print its figures.
+    Check {
+        /// Rebuild even if a cached table exists.
+        #[arg(long)]
+        force: bool,
+        #[command(flatten)]
+        map: MapArgs,
+        #[command(flatten)]
+        table: TableArgs,
     },
     /// Run one episode and optionally write a per-step, per-entity trace.
     Run {
@@ -82,6 +147,8 @@ enum Command {
         trace: Option<PathBuf>,
         #[command(flatten)]
         map: MapArgs,
+        #[command(flatten)]
+        table: TableArgs,
     },
     /// Print what the map derived from the network: routes, priorities, conflicts, crossings.
     Map {
@@ -128,6 +195,7 @@ fn run(cli: Cli) -> Result<()> {
             threads,
             out,
             map,
+            table,
         } => {
             WorldKind::parse(&world)?;
             let scenarios = Scenario::parse_list(&scenario)?;
@@ -138,6 +206,7 @@ fn run(cli: Cli) -> Result<()> {
                 ));
             }
             let map = Arc::new(map.load(&params)?);
+            let ctx = table.context(&map, &params, &policies)?;
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads.unwrap_or(0))
                 .build()
@@ -147,8 +216,9 @@ fn run(cli: Cli) -> Result<()> {
                 for &pk in &policies {
                     let pb = eval::progress_bar(episodes);
                     pb.set_prefix(format!("{} {}", sc.name, pk.name()));
-                    let (_, rec) = pool
-                        .install(|| eval::evaluate(&map, &params, sc, pk, episodes, seed, &pb))?;
+                    let (_, rec) = pool.install(|| {
+                        eval::evaluate(&map, &params, sc, pk, &ctx, episodes, seed, &pb)
+                    })?;
                     pb.finish_and_clear();
                     records.push(rec);
                     if let Some(path) = &out {
@@ -170,13 +240,15 @@ fn run(cli: Cli) -> Result<()> {
             episode,
             trace,
             map,
+            table,
         } => {
             WorldKind::parse(&world)?;
             let sc = Scenario::get(&scenario)?;
             let pk = PolicyKind::parse(&policy)?;
             let map = Arc::new(map.load(&params)?);
+            let ctx = table.context(&map, &params, &[pk])?;
             let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
-            let mut pol = pk.build();
+            let mut pol = pk.build(&ctx)?;
             let ep_seed = safeturn::seed::episode_seed(seed, sc.name, episode);
             let mut writer = match &trace {
                 Some(p) => Some(TraceWriter::create(p)?),
@@ -217,6 +289,24 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(p) = trace {
                 println!("trace: {}", p.display());
             }
+            Ok(())
+        }
+        Command::Check { force, map, table } => {
+            let map = map.load(&params)?;
+            let checker = table.checker()?;
+            let path = PsTable::cache_path(&table.tables, &map, &params, &checker)?;
+            if path.exists() && !force {
+                let t = PsTable::load_or_build(&table.tables, &map, &params, &checker, false)?.0;
+                println!("cached table {} ({} states)", path.display(), t.meta.states);
+                if let Some(s) = t.meta.stats {
+                    print_check_stats(&s);
+                }
+                return Ok(());
+            }
+            let (t, stats) = checker::build_table(&map, &params, &checker, true)?;
+            t.save(&path)?;
+            println!("wrote {}", path.display());
+            print_check_stats(&stats);
             Ok(())
         }
         Command::Map { map } => {
@@ -264,13 +354,13 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
                     || {
                         (
                             MirrorWorld::new(map.clone(), *params, sc.clone()),
-                            PolicyKind::RuleBased.build(),
+                            safeturn::policy::RuleBased,
                         )
                     },
                     |(w, pol), ep| {
                         let mut entity_steps = 0u64;
                         let seed = safeturn::seed::episode_seed(99, sc.name, ep);
-                        eval::run_episode(w, pol.as_mut(), params, seed, |scene, _| {
+                        eval::run_episode(w, pol, params, seed, |scene, _| {
                             entity_steps += scene.entity_count() as u64;
                         })
                         .expect("mirror episodes do not fail");
@@ -293,6 +383,13 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
         }
     }
     Ok(())
+}
+
+fn print_check_stats(s: &checker::SolveStats) {
+    println!(
+        "{} states; decisions {:.1} s; value iteration {:.1} s, {} sweeps over the ego blocks (at most {} in one), final residual {:.2e}",
+        s.states, s.model_s, s.solve_s, s.sweeps, s.max_block_sweeps, s.residual
+    );
 }
 
 /// CSV trace: one row per step and entity.

@@ -156,8 +156,17 @@ fn rule_based_is_collision_free_with_perfect_observation_in_c_and_d() {
     let pb = indicatif::ProgressBar::hidden();
     for name in ["c", "d"] {
         let sc = Scenario::get(name).unwrap();
-        let (_, rec) =
-            eval::evaluate(&map, &params, &sc, PolicyKind::RuleBased, 500, 3, &pb).unwrap();
+        let (_, rec) = eval::evaluate(
+            &map,
+            &params,
+            &sc,
+            PolicyKind::RuleBased,
+            &Default::default(),
+            500,
+            3,
+            &pb,
+        )
+        .unwrap();
         assert_eq!(rec.collision_rate, 0.0, "{name}");
         assert!(rec.goal_rate > 0.95, "{name}: {}", rec.goal_rate);
         assert!(
@@ -182,7 +191,18 @@ fn one_and_two_threads_give_identical_json() {
         let mut episodes = Vec::new();
         for sc in Scenario::parse_list("all").unwrap() {
             let (eps, mut rec) = pool
-                .install(|| eval::evaluate(&map, &params, &sc, PolicyKind::RuleBased, 300, 11, &pb))
+                .install(|| {
+                    eval::evaluate(
+                        &map,
+                        &params,
+                        &sc,
+                        PolicyKind::RuleBased,
+                        &Default::default(),
+                        300,
+                        11,
+                        &pb,
+                    )
+                })
                 .unwrap();
             rec.wall_s = 0.0; // the only field that may differ
             recs.push(rec);

@@ -58,3 +58,15 @@ pub fn ttc_with_accel(dist: f64, v: f64, a: f64, v_max: f64) -> f64 {
         t_cap + (dist - d_cap) / v_max
     }
 }
+
+/// One kinematic step, SUMO's default Euler update: v' = clamp(v + a·dt, 0, v_max), s' = s + v'·dt.
+pub fn advance(s: f64, v: f64, a: f64, dt: f64, v_max: f64) -> (f64, f64) {
+    let v = (v + a * dt).clamp(0.0, v_max);
+    (s + v * dt, v)
+}
+
+/// Whether the behaviour noise applies to a car: not while it holds its brake at standstill
+/// (otherwise the noise makes stopped cars creep into crossings).
+pub fn noise_applies(speed: f64, accel: f64) -> bool {
+    !(speed <= 0.0 && accel <= 0.0)
+}

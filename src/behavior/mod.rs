@@ -14,7 +14,7 @@ use crate::map::{Map, RouteId, RouteMatch};
 use crate::params::{DriverParams, Params};
 use crate::scene::{EntityId, Scene};
 
-pub use idm::{idm_accel, stop_accel, ttc_with_accel};
+pub use idm::{advance, idm_accel, noise_applies, stop_accel, ttc_with_accel};
 
 /// Which vehicle of a scene a rule is evaluated for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

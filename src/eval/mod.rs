@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::map::Map;
 use crate::params::Params;
-use crate::policy::{Policy, PolicyKind};
+use crate::policy::{Policy, PolicyContext, PolicyKind};
 use crate::scenario::Scenario;
 use crate::scene::{Outcome, Scene};
 use crate::seed::episode_seed;
@@ -69,6 +69,7 @@ pub fn evaluate(
     params: &Params,
     scenario: &Scenario,
     policy: PolicyKind,
+    ctx: &PolicyContext,
     episodes: u64,
     seed: u64,
     progress: &ProgressBar,
@@ -78,14 +79,16 @@ pub fn evaluate(
             "--episodes must be at least 1".into(),
         ));
     }
+    policy.build(ctx)?; // fail early; each worker thread builds its own below
     let start = Instant::now();
     let results: Vec<EpisodeResult> = (0..episodes)
         .into_par_iter()
         .map_init(
             || {
+                let pol = policy.build(ctx).expect("policy built above");
                 (
                     MirrorWorld::new(map.clone(), *params, scenario.clone()),
-                    policy.build(),
+                    pol,
                 )
             },
             |(world, pol), episode| {

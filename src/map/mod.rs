@@ -228,6 +228,8 @@ pub struct Map {
     pub vtypes: VTypes,
     /// Half-size of the modelled window (m).
     pub window: f64,
+    /// FNV-1a of the network and route files' text: identifies what tables were built for.
+    pub source_hash: u64,
     lane_index: HashMap<String, LaneId>,
 }
 
@@ -663,6 +665,8 @@ impl Map {
             crossings,
             vtypes,
             window,
+            source_hash: crate::seed::fnv1a(net_text.as_bytes())
+                ^ crate::seed::fnv1a(rou_text.as_bytes()).rotate_left(1),
             lane_index,
         })
     }

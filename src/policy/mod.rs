@@ -1,7 +1,12 @@
 //! Ego policies. A policy sees only what the controller perceives (a scene without other
 //! cars' routes) and returns the index of one of the discrete ego accelerations.
 
+pub mod safe;
+
+pub use safe::SafeRuleBased;
+
 use crate::behavior::{Agent, SceneIndex, driver_accel};
+use crate::checker::SharedTable;
 use crate::error::{Error, Result};
 use crate::map::Map;
 use crate::params::Params;
@@ -35,14 +40,22 @@ impl Policy for RuleBased {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PolicyKind {
     RuleBased,
+    SafeRuleBased,
+}
+
+/// What policies are built from: the loaded offline artefacts they need.
+#[derive(Clone, Default)]
+pub struct PolicyContext {
+    pub table: Option<SharedTable>,
 }
 
 impl PolicyKind {
-    pub const VALID: &'static str = "rule-based";
+    pub const VALID: &'static str = "rule-based, safe-rule-based";
 
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "rule-based" => Ok(PolicyKind::RuleBased),
+            "safe-rule-based" => Ok(PolicyKind::SafeRuleBased),
             _ => Err(Error::UnknownPolicy {
                 name: s.into(),
                 valid: Self::VALID.into(),
@@ -58,12 +71,27 @@ impl PolicyKind {
     pub fn name(self) -> &'static str {
         match self {
             PolicyKind::RuleBased => "rule-based",
+            PolicyKind::SafeRuleBased => "safe-rule-based",
         }
     }
 
-    pub fn build(self) -> Box<dyn Policy> {
-        match self {
+    /// Whether the policy needs the model checker's P_S table.
+    pub fn needs_table(self) -> bool {
+        matches!(self, PolicyKind::SafeRuleBased)
+    }
+
+    pub fn build(self, ctx: &PolicyContext) -> Result<Box<dyn Policy>> {
+        let table = || {
+            ctx.table.clone().ok_or_else(|| {
+                Error::InvalidArgument(format!(
+                    "policy {} needs the P_S table (safeturn check)",
+                    self.name()
+                ))
+            })
+        };
+        Ok(match self {
             PolicyKind::RuleBased => Box::new(RuleBased),
-        }
+            PolicyKind::SafeRuleBased => Box::new(SafeRuleBased::new(table()?)),
+        })
     }
 }

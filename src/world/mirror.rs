@@ -8,7 +8,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::behavior::{Agent, SceneIndex, driver_accel, pedestrian_speed};
+use crate::behavior::{Agent, SceneIndex, advance, driver_accel, noise_applies, pedestrian_speed};
 use crate::error::Result;
 use crate::map::{Map, RouteId};
 use crate::params::Params;
@@ -267,8 +267,7 @@ impl World for MirrorWorld {
             .collect();
 
         let ego = &mut self.scene.ego;
-        ego.speed = (ego.speed + ego_accel * dt).clamp(0.0, p.speed_limit);
-        ego.s += ego.speed * dt;
+        (ego.s, ego.speed) = advance(ego.s, ego.speed, ego_accel, dt, p.speed_limit);
         let (pos, heading) = map.ego().pose(ego.s);
         ego.pos = pos;
         ego.heading = heading;
@@ -277,14 +276,14 @@ impl World for MirrorWorld {
             // A car holding its brake at standstill does not creep; otherwise the rule's
             // acceleration gets Gaussian noise (paper §III-A).
             let noise = self.accel_noise.sample(&mut self.rng);
-            let a = if car.speed <= 0.0 && a <= 0.0 {
-                a
-            } else {
+            let a = if noise_applies(car.speed, a) {
                 a + noise
+            } else {
+                a
             };
             let (route, s) = car.route.expect("mirror cars know their route");
-            car.speed = (car.speed + a * dt).clamp(0.0, p.speed_limit);
-            let s = s + car.speed * dt;
+            let (s, v) = advance(s, car.speed, a, dt, p.speed_limit);
+            car.speed = v;
             car.route = Some((route, s));
             let (pos, heading) = map.routes[route].pose(s);
             car.pos = pos;

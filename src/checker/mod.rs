@@ -1,0 +1,262 @@
+//! Probabilistic model checking of the canonical scenario (ego + one car + one pedestrian):
+//! P_S(s, a), the probability of reaching the goal without a collision, by reach-avoid value
+//! iteration on a grid, stored as a table and queried online by multilinear interpolation.
+//!
+//! Values are **lower bounds** of the discrete model's maximal reach-avoid probability: value
+//! iteration starts from 0 (goal 1) and increases monotonically to the fixed point; it stops in
+//! each block when no value changes by more than the residual, and the stored table is rounded
+//! down. (They are not bounds on the continuous system: interpolation is an approximation.)
+
+pub mod grid;
+pub mod model;
+pub mod table;
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+pub use grid::{Grid, Resolution};
+pub use model::{CheckerParams, Model, Scratch};
+pub use table::{PsTable, TableMeta};
+
+use crate::error::Result;
+use crate::map::{Map, RouteMatch};
+use crate::params::Params;
+use crate::scene::{Car, Pedestrian, Scene};
+
+/// Figures of one value-iteration run.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SolveStats {
+    pub states: usize,
+    /// Sweeps summed over the ego-position blocks, and the largest number in one block.
+    pub sweeps: usize,
+    pub max_block_sweeps: usize,
+    pub residual: f64,
+    pub model_s: f64,
+    pub solve_s: f64,
+}
+
+/// Solves the model: the ego never moves backwards, so the ego-position blocks are solved from
+/// the goal backwards, each by Jacobi sweeps until its residual is reached (successors lie in
+/// the same or later blocks). Deterministic for any number of threads.
+pub fn solve(model: &Model, progress: &indicatif::ProgressBar) -> (Vec<f32>, usize, usize, f64) {
+    let g = &model.grid;
+    let n = g.n_states();
+    let mut v: Vec<f32> = (0..n)
+        .map(|st| model.terminal_value(st).unwrap_or(0.0))
+        .collect();
+    let block = g.speed.n * g.n_car * g.n_ped;
+    let n_blocks = g.ego_s.n;
+    progress.set_length(n_blocks as u64);
+    progress.set_position(1);
+    let (mut sweeps, mut max_block, mut worst) = (0, 0, 0.0f64);
+    let mut next = vec![0f32; block];
+    for b in (0..n_blocks - 1).rev() {
+        let range = b * block..(b + 1) * block;
+        let mut k = 0;
+        loop {
+            let vr = &v;
+            let res = next
+                .par_chunks_mut(2048)
+                .enumerate()
+                .map_init(Scratch::default, |sc, (ci, out)| {
+                    let mut r = 0.0f64;
+                    for (j, o) in out.iter_mut().enumerate() {
+                        let st = range.start + ci * 2048 + j;
+                        let best = match model.terminal_value(st) {
+                            Some(t) => t,
+                            None => model.backup(st, vr, sc) as f32,
+                        };
+                        r = r.max(f64::from((best - vr[st]).abs()));
+                        *o = best;
+                    }
+                    r
+                })
+                .reduce(|| 0.0, f64::max);
+            v[range.clone()].copy_from_slice(&next);
+            k += 1;
+            if res <= model.checker.residual || k >= 100_000 {
+                worst = worst.max(res);
+                break;
+            }
+        }
+        sweeps += k;
+        max_block = max_block.max(k);
+        if std::env::var_os("SAFETURN_DEBUG_VI").is_some() {
+            eprintln!("block {b}: {k} sweeps, residual {worst:.2e}");
+        }
+        progress.inc(1);
+    }
+    (v, sweeps, max_block, worst)
+}
+
+/// Builds the model, solves it and returns the table.
+pub fn build_table(
+    map: &Map,
+    params: &Params,
+    checker: &CheckerParams,
+    show: bool,
+) -> Result<(PsTable, SolveStats)> {
+    let t0 = Instant::now();
+    let bar = |msg: &str| {
+        if show {
+            let pb = indicatif::ProgressBar::new(0);
+            pb.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{msg:>12} [{elapsed_precise}] {wide_bar} {pos}/{len}",
+                )
+                .expect("template"),
+            );
+            pb.set_message(msg.to_string());
+            pb
+        } else {
+            indicatif::ProgressBar::hidden()
+        }
+    };
+    let pb = bar("decisions");
+    let model = Model::build(map, params, checker, &pb);
+    pb.finish_and_clear();
+    let model_s = t0.elapsed().as_secs_f64();
+    let pb = bar("blocks");
+    let (v, sweeps, max_block_sweeps, residual) = solve(&model, &pb);
+    pb.finish_and_clear();
+    let n = model.n_states();
+    let mut q = vec![0u16; n * 4];
+    q.par_chunks_mut(4 * 2048)
+        .enumerate()
+        .for_each_init(Scratch::default, |sc, (ci, out)| {
+            for (j, row) in out.chunks_mut(4).enumerate() {
+                let qs = model.q_values(ci * 2048 + j, &v, sc);
+                for a in 0..4 {
+                    row[a] = table::quantize(qs[a]);
+                }
+            }
+        });
+    let stats = SolveStats {
+        states: n,
+        sweeps,
+        max_block_sweeps,
+        residual,
+        model_s,
+        solve_s: t0.elapsed().as_secs_f64() - model_s,
+    };
+    let meta = TableMeta::new(map, params, checker, &model.grid, Some(stats))?;
+    Ok((PsTable::new(meta, model.grid, q)?, stats))
+}
+
+/// P_S of every action for one canonical scene, and the safe-action rule.
+impl PsTable {
+    /// P_S(s, ·) of the canonical scene (ego, car or absent, pedestrian or absent). A car whose
+    /// route is unknown takes the worst case over the routes compatible with its pose; a car
+    /// before the window is placed at its entry (closer, so more dangerous), one past it or on
+    /// no car route counts as absent, as does a pedestrian off the crossings.
+    pub fn ps_pair(
+        &self,
+        map: &Map,
+        scene: &Scene,
+        car: Option<&Car>,
+        ped: Option<&Pedestrian>,
+    ) -> [f64; 4] {
+        let g = &self.grid;
+        let mut ego_w = Vec::with_capacity(4);
+        g.ego_weights(scene.ego.s, scene.ego.speed, &mut ego_w);
+        let mut ped_w = Vec::with_capacity(2);
+        match ped.and_then(|p| p.on.map(|on| (on, p))) {
+            Some((on, _)) => {
+                let dir = if on.dir >= 0.0 { 0 } else { 1 };
+                g.ped_weights(on.crossing, dir, on.s, 1.0, &mut ped_w);
+            }
+            None => ped_w.push((g.ped_absent(), 1.0)),
+        }
+        let mut hyps: Vec<RouteMatch> = Vec::new();
+        if let Some(c) = car {
+            match c.route {
+                Some((route, s)) => hyps.push(RouteMatch { route, s, t: 0.0 }),
+                None => map.match_car_routes(c.pos, c.heading, &mut hyps),
+            }
+        }
+        let mut car_ws: Vec<Vec<(usize, f64)>> = Vec::new();
+        for h in &hyps {
+            let Some(slot) = map.car_routes.iter().position(|&r| r == h.route) else {
+                continue;
+            };
+            let mut w = Vec::with_capacity(4);
+            if h.s > g.car_s[slot].hi {
+                w.push((g.car_absent(), 1.0));
+            } else {
+                g.car_weights(slot, h.s, car.map_or(0.0, |c| c.speed), 1.0, &mut w);
+            }
+            car_ws.push(w);
+        }
+        if car_ws.is_empty() {
+            car_ws.push(vec![(g.car_absent(), 1.0)]);
+        }
+        let mut worst = [1.0f64; 4];
+        for cw in &car_ws {
+            let mut p = [0.0f64; 4];
+            for &(e, we) in &ego_w {
+                for &(c, wc) in cw {
+                    for &(pp, wp) in &ped_w {
+                        let row = self.row(g.state(e, c, pp));
+                        let w = we * wc * wp;
+                        for a in 0..4 {
+                            p[a] += w * table::dequantize(row[a]);
+                        }
+                    }
+                }
+            }
+            for a in 0..4 {
+                worst[a] = worst[a].min(p[a]);
+            }
+        }
+        worst
+    }
+
+    /// Scene decomposition (paper §III-D): P_S over every (car or absent) × (pedestrian or
+    /// absent) canonical scene, combined with min. Adding an entity never raises it.
+    pub fn ps_scene(&self, map: &Map, scene: &Scene) -> [f64; 4] {
+        let cars: Vec<Option<&Car>> = std::iter::once(None)
+            .chain(scene.cars.iter().map(Some))
+            .collect();
+        let peds: Vec<Option<&Pedestrian>> = std::iter::once(None)
+            .chain(scene.pedestrians.iter().map(Some))
+            .collect();
+        let mut out = [1.0f64; 4];
+        for c in &cars {
+            for p in &peds {
+                let ps = self.ps_pair(map, scene, *c, *p);
+                for a in 0..4 {
+                    out[a] = out[a].min(ps[a]);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// A_safe = {a : P_S(a) > λ} as a bit mask; if empty, the single safest action.
+pub fn safe_actions(ps: &[f64; 4], threshold: f64) -> [bool; 4] {
+    let mut safe = [false; 4];
+    for a in 0..4 {
+        safe[a] = ps[a] > threshold;
+    }
+    if !safe.iter().any(|&s| s) {
+        safe[safest_action(ps)] = true;
+    }
+    safe
+}
+
+/// The action with the highest P_S (the fastest one among ties).
+pub fn safest_action(ps: &[f64; 4]) -> usize {
+    let mut best = 0;
+    for a in 1..4 {
+        if ps[a] >= ps[best] {
+            best = a;
+        }
+    }
+    best
+}
+
+/// A shared, loaded table.
+pub type SharedTable = Arc<PsTable>;

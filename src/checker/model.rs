@@ -1,0 +1,435 @@
+//! The canonical scenario's transition model on the grid, built from the same behaviour models
+//! the mirror simulator runs: each grid state is turned into a [`Scene`], the car's acceleration
+//! and the pedestrian's speed come from `behavior::{driver_accel, pedestrian_speed}`, the
+//! kinematics from `behavior::advance`, collisions from the same oriented boxes.
+//!
+//! The transition factorizes per agent given the state, so nothing is stored but the two
+//! decisions per state; successors are generated on the fly in every sweep.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::grid::{Grid, GridState, Resolution};
+use crate::behavior::{Agent, SceneIndex, advance, driver_accel, noise_applies, pedestrian_speed};
+use crate::geometry::{OrientedBox, wrap_angle};
+use crate::map::Map;
+use crate::params::Params;
+use crate::scene::{Car, EgoState, OnCrossing, Pedestrian, Scene};
+
+/// Parameters of the discrete model and of the value iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CheckerParams {
+    pub res: Resolution,
+    /// Model time step (s): the ego holds its action for this long, the other agents decide
+    /// once per step. 0.5 s (the original's) moves a car of 4–10 m/s by 1–2.5 grid cells, which
+    /// keeps interpolation diffusion low, and needs 5× fewer sweeps than 0.1 s.
+    pub dt: f64,
+    /// Probability per model step that an absent car appears (where a random route enters the
+    /// window, speed from the birth speeds).
+    pub car_birth: f64,
+    /// Probability per model step that an absent pedestrian appears (at a random end of a
+    /// random crossing).
+    pub ped_birth: f64,
+    /// Integer speeds of appearing cars (m/s), uniform over the inclusive range.
+    pub birth_speeds: (u32, u32),
+    /// Value iteration stops in a block when no value changes by more than this.
+    pub residual: f64,
+    /// Safety threshold λ of A_safe = {a : P_S(s, a) > λ}.
+    pub threshold: f64,
+}
+
+impl Default for CheckerParams {
+    fn default() -> Self {
+        CheckerParams {
+            res: Resolution::PAPER,
+            dt: 0.5,
+            car_birth: 0.1,
+            ped_birth: 0.1,
+            birth_speeds: crate::scenario::Scenario::get("e")
+                .expect("scenario e")
+                .birth_speeds,
+            residual: 1e-6,
+            threshold: 0.99,
+        }
+    }
+}
+
+/// Number of points of the discretized car-acceleration noise (Gauss–Hermite, exact to the
+/// fifth moment).
+const NOISE_POINTS: [(f64, f64); 3] = [
+    (-1.732_050_807_568_877_2, 1.0 / 6.0),
+    (0.0, 2.0 / 3.0),
+    (1.732_050_807_568_877_2, 1.0 / 6.0),
+];
+
+pub struct Model {
+    pub grid: Grid,
+    pub params: Params,
+    pub checker: CheckerParams,
+    /// Scene parameters at the model step (`dt` replaced by the model's).
+    model_params: Params,
+    /// Per state: the car's rule-based acceleration and the pedestrian's speed.
+    car_accel: Vec<f32>,
+    ped_speed: Vec<f32>,
+    /// Collision of ego index × car index, and ego index × pedestrian index.
+    coll_car: Vec<bool>,
+    coll_ped: Vec<bool>,
+    car_birth: Vec<(usize, f64)>,
+    ped_birth: Vec<(usize, f64)>,
+    /// Standard deviation of the noise averaged over one model step.
+    noise_sd: f64,
+    ego_goal_index: usize,
+}
+
+/// Successor lists of one state, reused between calls.
+#[derive(Default)]
+pub struct Scratch {
+    pub ego: [Vec<(usize, f64)>; 4],
+    pub car: Vec<(usize, f64)>,
+    pub ped: Vec<(usize, f64)>,
+    w_cache: Vec<(usize, f64, f64)>,
+}
+
+impl Model {
+    /// Builds the model: decisions for every grid state (in parallel) and collision tables.
+    pub fn build(
+        map: &Map,
+        params: &Params,
+        checker: &CheckerParams,
+        progress: &indicatif::ProgressBar,
+    ) -> Self {
+        let grid = Grid::new(map, checker.res, params.speed_limit);
+        let model_params = Params {
+            dt: checker.dt,
+            ..*params
+        };
+        let n = grid.n_states();
+        progress.set_length(n as u64);
+        let chunk = 4096;
+        let mut car_accel = vec![0f32; n];
+        let mut ped_speed = vec![0f32; n];
+        car_accel
+            .par_chunks_mut(chunk)
+            .zip(ped_speed.par_chunks_mut(chunk))
+            .enumerate()
+            .for_each(|(ci, (ca, ps))| {
+                for k in 0..ca.len() {
+                    let st = ci * chunk + k;
+                    let scene = scene_of(map, &grid, &grid.decode(st));
+                    let idx = SceneIndex::new(map, &scene);
+                    if !scene.cars.is_empty() {
+                        ca[k] = driver_accel(
+                            map,
+                            &model_params,
+                            &params.car,
+                            &scene,
+                            &idx,
+                            Agent::Car(0),
+                        ) as f32;
+                    }
+                    if !scene.pedestrians.is_empty() {
+                        ps[k] = pedestrian_speed(map, &model_params, &scene, &idx, 0) as f32;
+                    }
+                }
+                progress.inc(ca.len() as u64);
+            });
+
+        // Collision tables from the same boxes as the mirror; the pedestrian's box is widened
+        // over every lateral offset a mirror pedestrian can have on its crossing.
+        let ego_boxes: Vec<OrientedBox> = (0..grid.n_ego)
+            .map(|e| {
+                let (pos, h) = map.ego().pose(grid.ego_s.value(e / grid.speed.n));
+                OrientedBox::new(pos, h, map.vtypes.ego.length, map.vtypes.ego.width)
+            })
+            .collect();
+        let mut car_boxes = Vec::with_capacity(grid.n_car);
+        for (slot, &r) in map.car_routes.iter().enumerate() {
+            for i in 0..grid.car_s[slot].n {
+                let (pos, h) = map.routes[r].pose(grid.car_s[slot].value(i));
+                for _ in 0..grid.speed.n {
+                    car_boxes.push(OrientedBox::new(
+                        pos,
+                        h,
+                        map.vtypes.car.length,
+                        map.vtypes.car.width,
+                    ));
+                }
+            }
+        }
+        let mut ped_boxes = Vec::with_capacity(grid.n_ped);
+        for (k, c) in map.crossings.iter().enumerate() {
+            let spread = (c.width / 2.0 - params.pedestrian.lateral_margin).max(0.0);
+            for dir in 0..2 {
+                for i in 0..grid.ped_s[2 * k + dir].n {
+                    let (pos, h) = c.path.to_world(grid.ped_s[2 * k + dir].value(i), 0.0);
+                    ped_boxes.push(OrientedBox::new(
+                        pos,
+                        h,
+                        map.vtypes.ped.length,
+                        map.vtypes.ped.width + 2.0 * spread,
+                    ));
+                }
+            }
+        }
+        let mut coll_car = vec![false; grid.n_ego * grid.n_car];
+        let mut coll_ped = vec![false; grid.n_ego * grid.n_ped];
+        for (e, eb) in ego_boxes.iter().enumerate() {
+            for (c, cb) in car_boxes.iter().enumerate() {
+                coll_car[e * grid.n_car + c] = eb.overlaps(cb);
+            }
+            for (p, pb) in ped_boxes.iter().enumerate() {
+                coll_ped[e * grid.n_ped + p] = eb.overlaps(pb);
+            }
+        }
+
+        // Appearances.
+        let mut car_birth = vec![(grid.car_absent(), 1.0 - checker.car_birth)];
+        let (lo, hi) = checker.birth_speeds;
+        let speeds = (hi - lo + 1) as f64;
+        for slot in 0..map.car_routes.len() {
+            for v in lo..=hi {
+                let w = checker.car_birth / map.car_routes.len() as f64 / speeds;
+                grid.car_weights(slot, grid.car_s[slot].lo, f64::from(v), w, &mut car_birth);
+            }
+        }
+        let mut ped_birth = vec![(grid.ped_absent(), 1.0 - checker.ped_birth)];
+        let w = checker.ped_birth / (2 * map.crossings.len()) as f64;
+        for k in 0..map.crossings.len() {
+            grid.ped_weights(k, 0, 0.0, w, &mut ped_birth);
+            grid.ped_weights(k, 1, map.crossings[k].path.length(), w, &mut ped_birth);
+        }
+
+        Model {
+            ego_goal_index: grid.ego_s.n - 1,
+            noise_sd: params.car_accel_noise * (params.dt / checker.dt).sqrt(),
+            grid,
+            params: *params,
+            checker: *checker,
+            model_params,
+            car_accel,
+            ped_speed,
+            coll_car,
+            coll_ped,
+            car_birth,
+            ped_birth,
+        }
+    }
+
+    pub fn n_states(&self) -> usize {
+        self.grid.n_states()
+    }
+
+    pub fn is_collision(&self, e: usize, c: usize, p: usize) -> bool {
+        self.coll_car[e * self.grid.n_car + c] || self.coll_ped[e * self.grid.n_ped + p]
+    }
+
+    pub fn is_goal(&self, e: usize) -> bool {
+        e / self.grid.speed.n == self.ego_goal_index
+    }
+
+    /// Value of a terminal state (collision 0, goal 1), or None.
+    pub fn terminal_value(&self, st: usize) -> Option<f32> {
+        let (e, c, p) = self.grid.split(st);
+        if self.is_collision(e, c, p) {
+            Some(0.0)
+        } else if self.is_goal(e) {
+            Some(1.0)
+        } else {
+            None
+        }
+    }
+
+    /// The successor distributions of a non-terminal state, per agent.
+    pub fn successors(&self, st: usize, sc: &mut Scratch) {
+        let g = &self.grid;
+        let d = g.decode(st);
+        let dt = self.checker.dt;
+        let vmax = self.params.speed_limit;
+        let (es, ev) = (g.ego_s.value(d.ego_s), g.speed.value(d.ego_v));
+        for (a, out) in sc.ego.iter_mut().enumerate() {
+            let (s, v) = advance(es, ev, self.params.ego_actions[a], dt, vmax);
+            g.ego_weights(s, v, out);
+        }
+        sc.car.clear();
+        match d.car {
+            None => sc.car.extend_from_slice(&self.car_birth),
+            Some((slot, is, iv)) => {
+                let (s0, v0) = (g.car_s[slot].value(is), g.speed.value(iv));
+                let a = f64::from(self.car_accel[st]);
+                let exit = g.car_s[slot].hi;
+                let push = |a: f64, w: f64, out: &mut Vec<(usize, f64)>| {
+                    let (s, v) = advance(s0, v0, a, dt, vmax);
+                    if s > exit {
+                        out.push((g.car_absent(), w));
+                    } else {
+                        g.car_weights(slot, s, v, w, out);
+                    }
+                };
+                if noise_applies(v0, a) && self.noise_sd > 0.0 {
+                    for (z, w) in NOISE_POINTS {
+                        push(a + z * self.noise_sd, w, &mut sc.car);
+                    }
+                } else {
+                    push(a, 1.0, &mut sc.car);
+                }
+            }
+        }
+        sc.ped.clear();
+        match d.ped {
+            None => sc.ped.extend_from_slice(&self.ped_birth),
+            Some((k, dir, is)) => {
+                let axis = g.ped_s[2 * k + dir];
+                let sign = if dir == 0 { 1.0 } else { -1.0 };
+                let s = axis.value(is) + sign * f64::from(self.ped_speed[st]) * dt;
+                if s < axis.lo - 1e-9 || s > axis.hi + 1e-9 {
+                    sc.ped.push((g.ped_absent(), 1.0));
+                } else {
+                    g.ped_weights(k, dir, s, 1.0, &mut sc.ped);
+                }
+            }
+        }
+    }
+
+    /// Q(s, a) = Σ T(s'|s, a) V(s') for the four actions, with terminal states fixed.
+    pub fn q_values(&self, st: usize, v: &[f32], sc: &mut Scratch) -> [f64; 4] {
+        match self.terminal_value(st) {
+            Some(t) => [f64::from(t); 4],
+            None => {
+                let (r, p_self) = self.q_parts(st, v, sc);
+                std::array::from_fn(|a| r[a] + p_self[a] * f64::from(v[st]))
+            }
+        }
+    }
+
+    /// The Bellman backup with the self-loop solved exactly: for each action Q = p·V + r,
+    /// where p is the probability of staying in `st`; the fixed point of V = max_a Q(a) is
+    /// max_a r_a / (1 - p_a). Non-terminal states only.
+    pub fn backup(&self, st: usize, v: &[f32], sc: &mut Scratch) -> f64 {
+        let (r, p_self) = self.q_parts(st, v, sc);
+        (0..4)
+            .map(|a| {
+                if p_self[a] < 1.0 - 1e-12 {
+                    r[a] / (1.0 - p_self[a])
+                } else {
+                    0.0
+                }
+            })
+            .fold(0.0, f64::max)
+            .min(1.0)
+    }
+
+    /// (Σ over successors other than `st` of T·V, probability of `st` itself) per action.
+    fn q_parts(&self, st: usize, v: &[f32], sc: &mut Scratch) -> ([f64; 4], [f64; 4]) {
+        self.successors(st, sc);
+        let g = &self.grid;
+        sc.w_cache.clear();
+        let (mut r, mut p_self) = ([0.0; 4], [0.0; 4]);
+        for a in 0..4 {
+            let (mut total, mut stay) = (0.0, 0.0);
+            for &(e, we) in &sc.ego[a] {
+                let (w, s) = match sc.w_cache.iter().find(|(k, _, _)| *k == e) {
+                    Some(&(_, w, s)) => (w, s),
+                    None => {
+                        let (mut w, mut s) = (0.0, 0.0);
+                        let base = e * g.n_car;
+                        for &(c, wc) in &sc.car {
+                            let row = (base + c) * g.n_ped;
+                            for &(p, wp) in &sc.ped {
+                                if row + p == st {
+                                    s += wc * wp;
+                                } else {
+                                    w += wc * wp * f64::from(v[row + p]);
+                                }
+                            }
+                        }
+                        sc.w_cache.push((e, w, s));
+                        (w, s)
+                    }
+                };
+                total += we * w;
+                stay += we * s;
+            }
+            r[a] = total;
+            p_self[a] = stay;
+        }
+        (r, p_self)
+    }
+
+    pub fn model_params(&self) -> &Params {
+        &self.model_params
+    }
+}
+
+/// The continuous scene of a grid state (the pedestrian on its crossing's centre line).
+pub fn scene_of(map: &Map, grid: &Grid, d: &GridState) -> Scene {
+    let s = grid.ego_s.value(d.ego_s);
+    let (pos, heading) = map.ego().pose(s);
+    let ego = EgoState {
+        s,
+        speed: grid.speed.value(d.ego_v),
+        pos,
+        heading,
+    };
+    let cars = d
+        .car
+        .map(|(slot, is, iv)| {
+            let r = map.car_routes[slot];
+            let s = grid.car_s[slot].value(is);
+            let (pos, heading) = map.routes[r].pose(s);
+            Car {
+                id: 1,
+                pos,
+                heading,
+                speed: grid.speed.value(iv),
+                route: Some((r, s)),
+            }
+        })
+        .into_iter()
+        .collect();
+    let pedestrians = d
+        .ped
+        .map(|(k, dir, is)| {
+            let s = grid.ped_s[2 * k + dir].value(is);
+            let (pos, h) = map.crossings[k].path.to_world(s, 0.0);
+            let sign = if dir == 0 { 1.0 } else { -1.0 };
+            let heading = if dir == 0 {
+                h
+            } else {
+                wrap_angle(h + std::f64::consts::PI)
+            };
+            Pedestrian {
+                id: 2,
+                pos,
+                heading,
+                speed: 0.0,
+                on: Some(OnCrossing {
+                    crossing: k,
+                    s,
+                    t: 0.0,
+                    dir: sign,
+                }),
+            }
+        })
+        .into_iter()
+        .collect();
+    Scene {
+        step: 0,
+        ego,
+        cars,
+        pedestrians,
+        obstacles: vec![],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_points_match_the_moments() {
+        let m0: f64 = NOISE_POINTS.iter().map(|(_, w)| w).sum();
+        let m2: f64 = NOISE_POINTS.iter().map(|(z, w)| w * z * z).sum();
+        let m4: f64 = NOISE_POINTS.iter().map(|(z, w)| w * z.powi(4)).sum();
+        assert!((m0 - 1.0).abs() < 1e-12 && (m2 - 1.0).abs() < 1e-12 && (m4 - 3.0).abs() < 1e-12);
+    }
+}
