@@ -19,6 +19,8 @@ pub enum Error {
     UnknownScenario { name: String, valid: String },
     #[error("unknown policy '{name}'; valid: {valid}")]
     UnknownPolicy { name: String, valid: String },
+    #[error("unknown belief updater '{name}'; valid: {valid}")]
+    UnknownUpdater { name: String, valid: String },
     #[error("unknown world '{name}'; valid: {valid}")]
     UnknownWorld { name: String, valid: String },
     #[error("invalid argument: {0}")]

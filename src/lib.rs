@@ -2,19 +2,25 @@
 //! turning left at an urban T-intersection, on a SUMO-defined network.
 //!
 //! The pipeline (one decision every 0.1 s): a [`world::World`] (the mirror simulator, later SUMO)
-//! produces a ground-truth [`scene::Scene`]; the controller sees a perceived copy of it and a
-//! [`policy::Policy`] picks one of the discrete ego accelerations.
+//! produces a ground-truth [`scene::Scene`]; the [`sensor::Sensor`] turns it into an
+//! [`sensor::Observation`] (occlusion, misses, noise, phantoms), a [`belief::BeliefUpdater`]
+//! folds the observations into a belief, and a [`policy::Policy`] picks one of the discrete ego
+//! accelerations from the belief.
 
 pub mod behavior;
+pub mod belief;
 pub mod error;
 pub mod eval;
 pub mod geometry;
 pub mod map;
+pub mod obstacles;
 pub mod params;
 pub mod policy;
+pub mod render;
 pub mod scenario;
 pub mod scene;
 pub mod seed;
+pub mod sensor;
 pub mod world;
 
 pub use error::{Error, Result};

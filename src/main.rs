@@ -4,13 +4,15 @@ use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
 
+use safeturn::belief::UpdaterKind;
 use safeturn::error::{Error, Result};
-use safeturn::eval::{self, EvalRecord};
+use safeturn::eval::{self, Controller, EvalRecord};
 use safeturn::map::Map;
 use safeturn::params::Params;
 use safeturn::policy::PolicyKind;
 use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
+use safeturn::sensor::Sensor;
 use safeturn::world::{MirrorWorld, WorldKind};
 
 #[derive(Parser)]
@@ -52,6 +54,9 @@ enum Command {
         /// Comma-separated list of policies.
         #[arg(long, default_value = "rule-based")]
         policy: String,
+        /// Belief updater the policy acts on: previous (the latest observation).
+        #[arg(long, default_value = "previous")]
+        updater: String,
         #[arg(long, default_value_t = 1000)]
         episodes: u64,
         #[arg(long, default_value_t = 1)]
@@ -73,13 +78,41 @@ enum Command {
         scenario: String,
         #[arg(long, default_value = "rule-based")]
         policy: String,
+        /// Belief updater the policy acts on: previous (the latest observation).
+        #[arg(long, default_value = "previous")]
+        updater: String,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Episode index within the run seed (the evaluator's episode numbering).
         #[arg(long, default_value_t = 0)]
         episode: u64,
+        /// CSV trace of the ground truth and of the observations, per step and entity.
         #[arg(long)]
         trace: Option<PathBuf>,
+        #[command(flatten)]
+        map: MapArgs,
+    },
+    /// Draw one step of an episode as SVG: lanes, crossings, buildings, the ego, true and
+    /// observed road users, phantoms and sight lines.
+    Render {
+        #[arg(long, default_value = "mirror")]
+        world: String,
+        #[arg(long, default_value = "b")]
+        scenario: String,
+        #[arg(long, default_value = "rule-based")]
+        policy: String,
+        #[arg(long, default_value = "previous")]
+        updater: String,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Episode index within the run seed (the evaluator's episode numbering).
+        #[arg(long, default_value_t = 0)]
+        episode: u64,
+        /// Step to draw (the last step is drawn if the episode ends earlier).
+        #[arg(long, default_value_t = 0)]
+        step: u32,
+        #[arg(long, default_value = "scene.svg")]
+        out: PathBuf,
         #[command(flatten)]
         map: MapArgs,
     },
@@ -106,6 +139,14 @@ enum BenchCommand {
         #[command(flatten)]
         map: MapArgs,
     },
+    /// Sensor cost per call on a crowded scene (10 cars, 10 pedestrians, two buildings).
+    Sensor {
+        /// Number of sensor calls per configuration.
+        #[arg(long, default_value_t = 200_000)]
+        calls: u64,
+        #[command(flatten)]
+        map: MapArgs,
+    },
 }
 
 fn main() {
@@ -124,6 +165,7 @@ fn run(cli: Cli) -> Result<()> {
             scenario,
             policy,
             episodes,
+            updater,
             seed,
             threads,
             out,
@@ -132,6 +174,7 @@ fn run(cli: Cli) -> Result<()> {
             WorldKind::parse(&world)?;
             let scenarios = Scenario::parse_list(&scenario)?;
             let policies = PolicyKind::parse_list(&policy)?;
+            let uk = UpdaterKind::parse(&updater)?;
             if episodes == 0 {
                 return Err(Error::InvalidArgument(
                     "--episodes must be at least 1".into(),
@@ -147,8 +190,9 @@ fn run(cli: Cli) -> Result<()> {
                 for &pk in &policies {
                     let pb = eval::progress_bar(episodes);
                     pb.set_prefix(format!("{} {}", sc.name, pk.name()));
-                    let (_, rec) = pool
-                        .install(|| eval::evaluate(&map, &params, sc, pk, episodes, seed, &pb))?;
+                    let (_, rec) = pool.install(|| {
+                        eval::evaluate(&map, &params, sc, pk, uk, episodes, seed, &pb)
+                    })?;
                     pb.finish_and_clear();
                     records.push(rec);
                     if let Some(path) = &out {
@@ -166,6 +210,7 @@ fn run(cli: Cli) -> Result<()> {
             world,
             scenario,
             policy,
+            updater,
             seed,
             episode,
             trace,
@@ -174,8 +219,11 @@ fn run(cli: Cli) -> Result<()> {
             WorldKind::parse(&world)?;
             let sc = Scenario::get(&scenario)?;
             let pk = PolicyKind::parse(&policy)?;
+            let uk = UpdaterKind::parse(&updater)?;
             let map = Arc::new(map.load(&params)?);
             let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
+            let mut sensor = Sensor::new(sc.sensor)?;
+            let mut upd = uk.build();
             let mut pol = pk.build();
             let ep_seed = safeturn::seed::episode_seed(seed, sc.name, episode);
             let mut writer = match &trace {
@@ -183,26 +231,34 @@ fn run(cli: Cli) -> Result<()> {
                 None => None,
             };
             let mut werr = None;
-            let (outcome, steps) =
-                eval::run_episode(&mut w, pol.as_mut(), &params, ep_seed, |scene, a| {
-                    if let Some(tw) = writer.as_mut()
-                        && let Err(e) = tw.write_scene(&map, scene, params.ego_actions[a])
-                    {
+            let ctl = Controller {
+                sensor: &mut sensor,
+                updater: upd.as_mut(),
+                policy: pol.as_mut(),
+            };
+            let (outcome, steps) = eval::run_episode(&mut w, ctl, &params, ep_seed, |v| {
+                if let Some(tw) = writer.as_mut() {
+                    let r = tw
+                        .write_scene(&map, v.truth, params.ego_actions[v.action], false)
+                        .and_then(|_| tw.write_scene(&map, &v.observation.scene, f64::NAN, true));
+                    if let Err(e) = r {
                         werr.get_or_insert(e);
                     }
-                })?;
+                }
+            })?;
             if let Some(e) = werr {
                 return Err(e);
             }
             if let Some(mut tw) = writer {
                 use safeturn::world::World;
-                tw.write_scene(&map, w.scene(), f64::NAN)?;
+                tw.write_scene(&map, w.scene(), f64::NAN, false)?;
                 tw.finish()?;
             }
             println!(
-                "scenario {} policy {} seed {} episode {}: {} after {} steps ({:.1} s)",
+                "scenario {} policy {} updater {} seed {} episode {}: {} after {} steps ({:.1} s)",
                 sc.name,
                 pk.name(),
+                uk.name(),
                 seed,
                 episode,
                 match outcome {
@@ -217,6 +273,56 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(p) = trace {
                 println!("trace: {}", p.display());
             }
+            Ok(())
+        }
+        Command::Render {
+            world,
+            scenario,
+            policy,
+            updater,
+            seed,
+            episode,
+            step,
+            out,
+            map,
+        } => {
+            WorldKind::parse(&world)?;
+            let sc = Scenario::get(&scenario)?;
+            let pk = PolicyKind::parse(&policy)?;
+            let uk = UpdaterKind::parse(&updater)?;
+            let map = Arc::new(map.load(&params)?);
+            let frame = safeturn::render::capture(
+                &map,
+                &params,
+                &sc,
+                pk,
+                uk,
+                safeturn::seed::episode_seed(seed, sc.name, episode),
+                step,
+            )?;
+            let title = format!(
+                "scenario {} · seed {seed} · episode {episode} · step {} ({:.1} s) · {} + {}",
+                sc.name,
+                frame.truth.step,
+                f64::from(frame.truth.step) * params.dt,
+                pk.name(),
+                uk.name()
+            );
+            let svg = safeturn::render::svg(&map, &frame, &title);
+            std::fs::write(&out, svg).map_err(|e| Error::Write {
+                path: out.clone(),
+                source: e,
+            })?;
+            let blocked = frame.sight_lines.iter().filter(|l| !l.visible).count();
+            println!(
+                "wrote {} (step {}, {} road users, {} occluded, {} observed, {} phantoms)",
+                out.display(),
+                frame.truth.step,
+                frame.sight_lines.len(),
+                blocked,
+                frame.observation.real_count(),
+                frame.observation.phantom_count()
+            );
             Ok(())
         }
         Command::Map { map } => {
@@ -236,6 +342,12 @@ fn run(cli: Cli) -> Result<()> {
             let map = Arc::new(map.load(&params)?);
             bench_mirror(&map, &params, &sc, episodes)
         }
+        Command::Bench {
+            what: BenchCommand::Sensor { calls, map },
+        } => {
+            let map = map.load(&params)?;
+            bench_sensor(&map, calls)
+        }
     }
 }
 
@@ -246,8 +358,9 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
             "--episodes must be at least 1".into(),
         ));
     }
+    let sensor = Sensor::new(sc.sensor)?;
     println!(
-        "mirror throughput, scenario {}, rule-based ego, {} episodes",
+        "mirror throughput, scenario {}, rule-based ego on the previous observation, {} episodes",
         sc.name, episodes
     );
     for threads in [1usize, rayon::current_num_threads()] {
@@ -264,14 +377,21 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
                     || {
                         (
                             MirrorWorld::new(map.clone(), *params, sc.clone()),
+                            sensor.clone(),
+                            UpdaterKind::Previous.build(),
                             PolicyKind::RuleBased.build(),
                         )
                     },
-                    |(w, pol), ep| {
+                    |(w, sensor, upd, pol), ep| {
                         let mut entity_steps = 0u64;
                         let seed = safeturn::seed::episode_seed(99, sc.name, ep);
-                        eval::run_episode(w, pol.as_mut(), params, seed, |scene, _| {
-                            entity_steps += scene.entity_count() as u64;
+                        let ctl = Controller {
+                            sensor,
+                            updater: upd.as_mut(),
+                            policy: pol.as_mut(),
+                        };
+                        eval::run_episode(w, ctl, params, seed, |v| {
+                            entity_steps += v.truth.entity_count() as u64;
                         })
                         .expect("mirror episodes do not fail");
                         (u64::from(w.scene().step), entity_steps)
@@ -328,7 +448,15 @@ impl TraceWriter {
         })
     }
 
-    fn write_scene(&mut self, map: &Map, scene: &safeturn::scene::Scene, accel: f64) -> Result<()> {
+    /// Writes the rows of one scene; `observed` marks an observation (kinds `obs_car`,
+    /// `obs_pedestrian`; the ego row is written for the ground truth only).
+    fn write_scene(
+        &mut self,
+        map: &Map,
+        scene: &safeturn::scene::Scene,
+        accel: f64,
+        observed: bool,
+    ) -> Result<()> {
         let t = format!("{:.1}", f64::from(scene.step) * 0.1);
         let step = scene.step.to_string();
         let f = |x: f64| format!("{x:.3}");
@@ -338,22 +466,29 @@ impl TraceWriter {
             f(accel)
         };
         let err = |e: csv::Error| Error::Other(format!("{}: {e}", self.path.display()));
+        let (car_kind, ped_kind) = if observed {
+            ("obs_car", "obs_pedestrian")
+        } else {
+            ("car", "pedestrian")
+        };
         let e = &scene.ego;
-        self.w
-            .write_record([
-                &step,
-                &t,
-                "ego",
-                "0",
-                &f(e.pos.x),
-                &f(e.pos.y),
-                &f(e.heading),
-                &f(e.speed),
-                &map.ego().id,
-                &f(e.s),
-                &a,
-            ])
-            .map_err(err)?;
+        if !observed {
+            self.w
+                .write_record([
+                    &step,
+                    &t,
+                    "ego",
+                    "0",
+                    &f(e.pos.x),
+                    &f(e.pos.y),
+                    &f(e.heading),
+                    &f(e.speed),
+                    &map.ego().id,
+                    &f(e.s),
+                    &a,
+                ])
+                .map_err(err)?;
+        }
         for c in &scene.cars {
             let (route, s) = c
                 .route
@@ -363,7 +498,7 @@ impl TraceWriter {
                 .write_record([
                     &step,
                     &t,
-                    "car",
+                    car_kind,
                     &c.id.to_string(),
                     &f(c.pos.x),
                     &f(c.pos.y),
@@ -383,7 +518,7 @@ impl TraceWriter {
                 .write_record([
                     &step,
                     &t,
-                    "pedestrian",
+                    ped_kind,
                     &p.id.to_string(),
                     &f(p.pos.x),
                     &f(p.pos.y),
@@ -404,4 +539,126 @@ impl TraceWriter {
             source: e,
         })
     }
+}
+
+/// A crowded scene for the sensor benchmark: 10 cars spread over the car routes, 10 pedestrians
+/// over the crossings, both buildings (the scenario table's largest width).
+fn bench_scene(map: &Map) -> Result<safeturn::scene::Scene> {
+    use safeturn::obstacles::{Side, building};
+    use safeturn::scene::{Car, EgoState, OnCrossing, Pedestrian, Scene};
+    let ego_route = map.ego();
+    let s0 = ego_route.stop_line_s - map.vtypes.ego.length / 2.0;
+    let (pos, heading) = ego_route.pose(s0);
+    let mut cars = Vec::new();
+    for i in 0..10u32 {
+        let r = map.car_routes[i as usize % map.car_routes.len()];
+        let route = &map.routes[r];
+        let s = route.window_entry_s
+            + (route.stop_line_s - route.window_entry_s) * f64::from(i / 4 + 1) / 4.0;
+        let (p, h) = route.pose(s);
+        cars.push(Car {
+            id: i + 1,
+            pos: p,
+            heading: h,
+            speed: 5.0,
+            route: Some((r, s)),
+        });
+    }
+    let mut pedestrians = Vec::new();
+    for i in 0..10u32 {
+        let k = i as usize % map.crossings.len();
+        let c = &map.crossings[k];
+        let s = c.path.length() * f64::from(i + 1) / 11.0;
+        let (p, h) = c.path.to_world(s, 0.0);
+        pedestrians.push(Pedestrian {
+            id: 100 + i,
+            pos: p,
+            heading: h,
+            speed: 1.0,
+            on: Some(OnCrossing {
+                crossing: k,
+                s,
+                t: 0.0,
+                dir: 1.0,
+            }),
+        });
+    }
+    Ok(Scene {
+        step: 0,
+        ego: EgoState {
+            s: s0,
+            speed: 0.0,
+            pos,
+            heading,
+        },
+        cars,
+        pedestrians,
+        obstacles: vec![
+            building(map, Side::West, 25.0)?,
+            building(map, Side::East, 25.0)?,
+        ],
+    })
+}
+
+fn bench_sensor(map: &Map, calls: u64) -> Result<()> {
+    use safeturn::scenario::SensorSpec;
+    if calls == 0 {
+        return Err(Error::InvalidArgument("--calls must be at least 1".into()));
+    }
+    let scene = bench_scene(map)?;
+    let lines = safeturn::sensor::sight_lines(map, &scene);
+    let occluded = lines.iter().filter(|l| !l.visible).count();
+    println!(
+        "sensor cost per call, {} cars + {} pedestrians, {} buildings ({} of {} targets occluded), {} calls, 1 thread",
+        scene.cars.len(),
+        scene.pedestrians.len(),
+        scene.obstacles.len(),
+        occluded,
+        lines.len(),
+        calls
+    );
+    let configs = [
+        (
+            "evaluation (0.5 m, 0.5 m/s, rates 0.1)",
+            SensorSpec::EVALUATION,
+        ),
+        ("default (0.5 + 0.1 d, rates 0.1)", SensorSpec::DEFAULT),
+        ("perfect", SensorSpec::PERFECT),
+    ];
+    for (name, spec) in configs {
+        let mut sensor = Sensor::new(spec)?;
+        sensor.reset(7);
+        let mut detections = 0u64;
+        let start = Instant::now();
+        for _ in 0..calls {
+            let obs = sensor.observe(map, std::hint::black_box(&scene));
+            detections += obs.scene.cars.len() as u64 + obs.scene.pedestrians.len() as u64;
+        }
+        let wall = start.elapsed().as_secs_f64();
+        println!(
+            "  {name:<40} {:>8.2} µs/call  {:>10.0} calls/s  {:>6.2} detections/call",
+            1e6 * wall / calls as f64,
+            calls as f64 / wall,
+            detections as f64 / calls as f64
+        );
+    }
+    // The ray tests alone.
+    let start = Instant::now();
+    let mut visible = 0u64;
+    for _ in 0..calls {
+        visible += safeturn::sensor::sight_lines(map, std::hint::black_box(&scene))
+            .iter()
+            .filter(|l| l.visible)
+            .count() as u64;
+    }
+    let wall = start.elapsed().as_secs_f64();
+    println!(
+        "  {:<40} {:>8.2} µs/call  {:>10.0} calls/s  ({:.1} ns per target)",
+        "occlusion tests only (20 sight lines)",
+        1e6 * wall / calls as f64,
+        calls as f64 / wall,
+        1e9 * wall / (calls as f64 * lines.len() as f64)
+    );
+    std::hint::black_box(visible);
+    Ok(())
 }

@@ -5,8 +5,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 
-/// The ego's sensor (the sensor model itself lives in a later component; until then every
-/// scenario is evaluated with perfect observation).
+/// The ego's sensor settings (the model is in [`crate::sensor`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SensorSpec {
     pub perfect: bool,
@@ -25,6 +24,15 @@ impl SensorSpec {
         vel_sigma: (0.0, 0.0),
         false_positive_rate: 0.0,
         false_negative_rate: 0.0,
+    };
+    /// The sensor library's default (original-implementation.md §5): σ = 0.5 + 0.1·d for both
+    /// position (m) and speed (m/s), rates 0.1.
+    pub const DEFAULT: SensorSpec = SensorSpec {
+        perfect: false,
+        pos_sigma: (0.5, 0.1),
+        vel_sigma: (0.5, 0.1),
+        false_positive_rate: 0.1,
+        false_negative_rate: 0.1,
     };
     /// The evaluation scenarios' noisy sensor (paper §IV-A: 0.5 m, 0.5 m/s, rates 0.1).
     pub const EVALUATION: SensorSpec = SensorSpec {

@@ -12,6 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::belief::{Belief, BeliefUpdater, UpdaterKind};
 use crate::error::{Error, Result};
 use crate::map::Map;
 use crate::params::Params;
@@ -19,6 +20,7 @@ use crate::policy::{Policy, PolicyKind};
 use crate::scenario::Scenario;
 use crate::scene::{Outcome, Scene};
 use crate::seed::episode_seed;
+use crate::sensor::{Observation, Sensor};
 use crate::world::{MirrorWorld, World, WorldKind};
 
 pub use metrics::{EpisodeResult, Summary, summarize};
@@ -28,6 +30,9 @@ pub use metrics::{EpisodeResult, Summary, summarize};
 pub struct EvalRecord {
     pub scenario: String,
     pub policy: String,
+    /// The belief updater the policy ran on.
+    #[serde(default = "default_updater")]
+    pub updater: String,
     pub world: String,
     pub episodes: u64,
     pub seed: u64,
@@ -43,32 +48,64 @@ pub struct EvalRecord {
     pub wall_s: f64,
 }
 
-/// Runs one episode to its end; `on_step` sees the ground truth and the chosen action index
+fn default_updater() -> String {
+    UpdaterKind::Previous.name().to_string()
+}
+
+/// What the controller saw and did at one step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepView<'a> {
+    pub truth: &'a Scene,
+    pub observation: &'a Observation,
+    pub belief: &'a Belief,
+    pub action: usize,
+}
+
+/// The controller: sensor, belief updater and policy.
+pub struct Controller<'a> {
+    pub sensor: &'a mut Sensor,
+    pub updater: &'a mut dyn BeliefUpdater,
+    pub policy: &'a mut dyn Policy,
+}
+
+/// Runs one episode to its end: world → sensor → belief updater → policy at every step.
+/// `on_step` sees the ground truth, the observation, the belief and the chosen action index
 /// before each step.
 pub fn run_episode(
     world: &mut dyn World,
-    policy: &mut dyn Policy,
+    ctl: Controller<'_>,
     params: &Params,
     seed: u64,
-    mut on_step: impl FnMut(&Scene, usize),
+    mut on_step: impl FnMut(&StepView<'_>),
 ) -> Result<(Outcome, u32)> {
     world.reset(seed)?;
-    policy.reset(seed);
+    ctl.sensor.reset(seed);
+    ctl.updater.reset(seed);
+    ctl.policy.reset(seed);
     while !world.outcome().is_terminal() {
-        let perceived = world.scene().without_routes();
-        let action = policy.act(world.map(), params, &perceived);
-        on_step(world.scene(), action);
+        let observation = ctl.sensor.observe(world.map(), world.scene());
+        ctl.updater.update(world.map(), &observation);
+        let belief = ctl.updater.belief();
+        let action = ctl.policy.act(world.map(), params, belief);
+        on_step(&StepView {
+            truth: world.scene(),
+            observation: &observation,
+            belief,
+            action,
+        });
         world.step(params.ego_actions[action])?;
     }
     Ok((world.outcome(), world.scene().step))
 }
 
-/// Evaluates one (scenario, policy) pair on the mirror.
+/// Evaluates one (scenario, policy, updater) triple on the mirror, with the scenario's sensor.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     map: &Arc<Map>,
     params: &Params,
     scenario: &Scenario,
     policy: PolicyKind,
+    updater: UpdaterKind,
     episodes: u64,
     seed: u64,
     progress: &ProgressBar,
@@ -78,6 +115,7 @@ pub fn evaluate(
             "--episodes must be at least 1".into(),
         ));
     }
+    let sensor = Sensor::new(scenario.sensor)?;
     let start = Instant::now();
     let results: Vec<EpisodeResult> = (0..episodes)
         .into_par_iter()
@@ -85,12 +123,19 @@ pub fn evaluate(
             || {
                 (
                     MirrorWorld::new(map.clone(), *params, scenario.clone()),
+                    sensor.clone(),
+                    updater.build(),
                     policy.build(),
                 )
             },
-            |(world, pol), episode| {
+            |(world, sensor, upd, pol), episode| {
                 let s = episode_seed(seed, scenario.name, episode);
-                let r = run_episode(world, pol.as_mut(), params, s, |_, _| {});
+                let ctl = Controller {
+                    sensor,
+                    updater: upd.as_mut(),
+                    policy: pol.as_mut(),
+                };
+                let r = run_episode(world, ctl, params, s, |_| {});
                 progress.inc(1);
                 r.map(|(outcome, steps)| EpisodeResult {
                     episode,
@@ -104,6 +149,7 @@ pub fn evaluate(
     let record = EvalRecord {
         scenario: scenario.name.to_string(),
         policy: policy.name().to_string(),
+        updater: updater.name().to_string(),
         world: WorldKind::Mirror.name().to_string(),
         episodes,
         seed,
@@ -154,9 +200,10 @@ pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<()> {
 pub fn format_table(records: &[EvalRecord]) -> String {
     let mut out = String::new();
     out.push_str(&format!(
-        "{:<4} {:<12} {:<7} {:>8} {:>16} {:>8} {:>18} {:>10} {:>9} {:>8}\n",
+        "{:<4} {:<12} {:<9} {:<7} {:>8} {:>16} {:>8} {:>18} {:>10} {:>9} {:>8}\n",
         "scn",
         "policy",
+        "updater",
         "world",
         "episodes",
         "steps to goal",
@@ -168,9 +215,10 @@ pub fn format_table(records: &[EvalRecord]) -> String {
     ));
     for r in records {
         out.push_str(&format!(
-            "{:<4} {:<12} {:<7} {:>8} {:>9.1} ± {:<4.1} {:>8.2} {:>10.3} ± {:<5.3} {:>10.3} {:>9.2} {:>8.1}\n",
+            "{:<4} {:<12} {:<9} {:<7} {:>8} {:>9.1} ± {:<4.1} {:>8.2} {:>10.3} ± {:<5.3} {:>10.3} {:>9.2} {:>8.1}\n",
             r.scenario,
             r.policy,
+            r.updater,
             r.world,
             r.episodes,
             r.steps_mean,

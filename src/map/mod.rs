@@ -215,6 +215,28 @@ pub struct CrossingMatch {
     pub dir: f64,
 }
 
+/// The sidewalk edges buildings are placed against, in the ego's approach frame: `dir` is the
+/// ego's heading on its approach, `left` its left normal, `origin` the junction centre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BuildingAnchors {
+    pub origin: Vec2,
+    pub dir: Vec2,
+    pub left: Vec2,
+    /// Offset along `left` of the outer edge of the side road's left sidewalk (positive).
+    pub side_road_left: f64,
+    /// Offset along `left` of the outer edge of the side road's right sidewalk (negative).
+    pub side_road_right: f64,
+    /// Offset along `dir` of the outer edge of the main road's sidewalk on the ego's side.
+    pub main_road_near: f64,
+}
+
+impl BuildingAnchors {
+    /// The map point at offsets `a` along the approach and `n` to its left.
+    pub fn point(&self, a: f64, n: f64) -> Vec2 {
+        self.origin + self.dir * a + self.left * n
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct Map {
     pub net_path: PathBuf,
@@ -742,6 +764,72 @@ impl Map {
             );
         }
         o
+    }
+
+    /// The outer edge of a sidewalk lane: its centre line moved by half its width to the right
+    /// of its direction (SUMO puts the sidewalk at lane index 0, the kerb-far side is its right).
+    /// `None` for lanes that are not sidewalks.
+    pub fn sidewalk_outer_edge(&self, lane: LaneId) -> Option<Polyline> {
+        let l = self
+            .lanes
+            .get(lane)
+            .filter(|l| l.kind == LaneKind::Sidewalk)?;
+        let pts: Vec<Vec2> = (0..l.shape.points().len())
+            .map(|i| {
+                let p = l.shape.points()[i];
+                let s = l.shape.project(p).s;
+                l.shape.to_world(s, -l.width / 2.0).0
+            })
+            .collect();
+        Polyline::new(pts)
+    }
+
+    /// Where buildings may stand: behind the outer edges of the sidewalks next to the ego's
+    /// approach. `side_road_left` / `side_road_right` are the outer sidewalk edges of the side
+    /// road, measured across the ego's approach direction (signed offsets along the ego's
+    /// left normal from the junction centre); `main_road_near` is the outer edge of the main
+    /// road's sidewalk on the ego's side, measured along the approach direction (negative:
+    /// before the junction centre). All from the sidewalk lanes of the net.
+    pub fn building_anchors(&self) -> Result<BuildingAnchors> {
+        let ego = self.ego();
+        let dir = crate::geometry::unit(ego.path.heading_at(ego.stop_line_s - 1.0));
+        let left = v2(-dir.y, dir.x);
+        let c = self.junction.center;
+        let (mut side_left, mut side_right, mut main_near) =
+            (f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for (i, l) in self.lanes.iter().enumerate() {
+            let Some(edge) = self.sidewalk_outer_edge(i) else {
+                continue;
+            };
+            let along = crate::geometry::unit(l.shape.heading_at(0.0));
+            let parallel = along.dot(&dir).abs() > 0.9;
+            let across = along.dot(&left).abs() > 0.9;
+            for p in edge.points() {
+                let (a, n) = ((p - c).dot(&dir), (p - c).dot(&left));
+                if parallel && a < 0.0 {
+                    side_left = side_left.max(n);
+                    side_right = side_right.min(n);
+                } else if across && a < 0.0 {
+                    main_near = main_near.max(a);
+                }
+            }
+        }
+        if !(side_left.is_finite() && side_right.is_finite() && main_near.is_finite()) {
+            return Err(Error::Net {
+                path: self.net_path.clone(),
+                msg: "cannot find the sidewalks of the side road and of the main road next to \
+                      the ego's approach (needed to place buildings)"
+                    .into(),
+            });
+        }
+        Ok(BuildingAnchors {
+            origin: c,
+            dir,
+            left,
+            side_road_left: side_left,
+            side_road_right: side_right,
+            main_road_near: main_near,
+        })
     }
 
     pub fn lane(&self, id: &str) -> Option<&Lane> {

@@ -1,22 +1,24 @@
-//! Ego policies. A policy sees only what the controller perceives (a scene without other
-//! cars' routes) and returns the index of one of the discrete ego accelerations.
+//! Ego policies. A policy sees only the controller's belief (built from the sensor's
+//! observations, without other cars' routes), never the ground truth, and returns the index of
+//! one of the discrete ego accelerations.
 
 use crate::behavior::{Agent, SceneIndex, driver_accel};
+use crate::belief::Belief;
 use crate::error::{Error, Result};
 use crate::map::Map;
 use crate::params::Params;
-use crate::scene::Scene;
 
 pub trait Policy: Send {
     fn name(&self) -> &'static str;
     /// Called at the start of every episode.
     fn reset(&mut self, _seed: u64) {}
     /// Index into `params.ego_actions`.
-    fn act(&mut self, map: &Map, params: &Params, perceived: &Scene) -> usize;
+    fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize;
 }
 
 /// The paper's rule-based baseline: the same time-to-collision, priority and IDM rules the
-/// other cars follow (with the ego's driver parameters), mapped to the nearest discrete action.
+/// other cars follow (with the ego's driver parameters), evaluated on the belief's most likely
+/// scene and mapped to the nearest discrete action.
 #[derive(Debug, Default, Clone)]
 pub struct RuleBased;
 
@@ -25,7 +27,8 @@ impl Policy for RuleBased {
         "rule-based"
     }
 
-    fn act(&mut self, map: &Map, params: &Params, perceived: &Scene) -> usize {
+    fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
+        let perceived = belief.most_likely();
         let idx = SceneIndex::new(map, perceived);
         let a = driver_accel(map, params, &params.ego, perceived, &idx, Agent::Ego);
         params.nearest_action(a)

@@ -1,6 +1,18 @@
 //! The mirror simulator: a standalone model of the SUMO intersection, on the same map, with the
 //! paper's behaviour models. Kinematics are SUMO's default Euler update: v' = v + a·dt clamped
 //! to [0, speed limit], then s' = s + v'·dt.
+//!
+//! Buildings come from the scenario's [`ObstacleSpec`] and are drawn from the world's random
+//! stream at the start of an episode:
+//! - `None`: no building.
+//! - `OnCarSide` (scenario b): the building stands on the side the single initial car comes
+//!   from (west for a car from the west, east for one from the east), with a width drawn from
+//!   the scenario's widths. The paper generates the initial scene "such that the incoming car is
+//!   always occluded": while the car is visible from the ego's front bumper, its initial
+//!   position is redrawn (same distribution, same speed), up to [`OCCLUDED_START_TRIES`] times;
+//!   if it is still visible, it is put where its route enters the window (the farthest start,
+//!   occluded by any building of the scenario table).
+//! - `Random` (scenario e): none, west or east with probability 1/3 each, random width.
 
 use std::sync::Arc;
 
@@ -11,12 +23,16 @@ use rand_distr::{Distribution, Normal};
 use crate::behavior::{Agent, SceneIndex, driver_accel, pedestrian_speed};
 use crate::error::Result;
 use crate::map::{Map, RouteId};
+use crate::obstacles::{Side, building, random_width};
 use crate::params::Params;
-use crate::scenario::{InitialCars, InitialPedestrians, Scenario};
+use crate::scenario::{InitialCars, InitialPedestrians, ObstacleSpec, Scenario};
 use crate::scene::{Car, EgoState, EntityId, OnCrossing, Outcome, Pedestrian, Scene};
 use crate::seed::{Stream, rng};
 
 use super::World;
+
+/// How often scenario b redraws the initial car's position to start it occluded.
+pub const OCCLUDED_START_TRIES: u32 = 100;
 
 pub struct MirrorWorld {
     map: Arc<Map>,
@@ -74,9 +90,13 @@ impl MirrorWorld {
     }
 
     fn car_on(&mut self, route: RouteId, s: f64, speed: f64) -> Car {
-        let (pos, heading) = self.map.routes[route].pose(s);
         let id = self.next_id;
         self.next_id += 1;
+        self.car_at(id, route, s, speed)
+    }
+
+    fn car_at(&self, id: EntityId, route: RouteId, s: f64, speed: f64) -> Car {
+        let (pos, heading) = self.map.routes[route].pose(s);
         Car {
             id,
             pos,
@@ -169,7 +189,18 @@ impl MirrorWorld {
         }
     }
 
-    fn initial_scene(&mut self) {
+    fn place_building(&mut self, side: Side) -> Result<()> {
+        let width = random_width(&mut self.rng, &self.scenario.obstacle_widths)?;
+        let b = building(&self.map, side, width)?;
+        self.scene.obstacles.push(b);
+        Ok(())
+    }
+
+    fn car_visible(&self, car: &Car) -> bool {
+        crate::sensor::visible(&self.map, &self.scene, car.pos)
+    }
+
+    fn initial_scene(&mut self) -> Result<()> {
         match self.scenario.initial_cars.clone() {
             InitialCars::None => {}
             InitialCars::One { routes, speeds } => {
@@ -179,10 +210,25 @@ impl MirrorWorld {
                     .route_by_id(id)
                     .expect("scenario routes exist in the route file");
                 let route = &self.map.routes[r];
-                let span = (route.stop_line_s - route.window_entry_s).floor() as u32;
-                let s = route.window_entry_s + f64::from(self.rng.random_range(0..=span));
+                let (entry, span) = (
+                    route.window_entry_s,
+                    (route.stop_line_s - route.window_entry_s).floor() as u32,
+                );
+                let s = entry + f64::from(self.rng.random_range(0..=span));
                 let v = self.random_speed(speeds);
-                let car = self.car_on(r, s, v);
+                let mut car = self.car_on(r, s, v);
+                if self.scenario.obstacles == ObstacleSpec::OnCarSide {
+                    self.place_building(Side::of_route(&self.map, r)?)?;
+                    let mut tries = 0;
+                    while self.car_visible(&car) && tries < OCCLUDED_START_TRIES {
+                        let s = entry + f64::from(self.rng.random_range(0..=span));
+                        car = self.car_at(car.id, r, s, v);
+                        tries += 1;
+                    }
+                    if self.car_visible(&car) {
+                        car = self.car_at(car.id, r, entry, v);
+                    }
+                }
                 self.scene.cars.push(car);
             }
             InitialCars::Random => {
@@ -204,6 +250,22 @@ impl MirrorWorld {
                 }
             }
         }
+        match self.scenario.obstacles {
+            ObstacleSpec::None => {}
+            ObstacleSpec::OnCarSide => {
+                if self.scene.obstacles.is_empty() {
+                    return Err(crate::error::Error::InvalidArgument(format!(
+                        "scenario {}: a building on the car's side needs exactly one initial car",
+                        self.scenario.name
+                    )));
+                }
+            }
+            ObstacleSpec::Random => match self.rng.random_range(0..3u32) {
+                0 => {}
+                1 => self.place_building(Side::West)?,
+                _ => self.place_building(Side::East)?,
+            },
+        }
         match self.scenario.initial_pedestrians {
             InitialPedestrians::None => {}
             InitialPedestrians::One => self.spawn_pedestrian(true),
@@ -215,6 +277,7 @@ impl MirrorWorld {
                 }
             }
         }
+        Ok(())
     }
 
     fn evaluate_outcome(&self) -> Outcome {
@@ -245,7 +308,7 @@ impl World for MirrorWorld {
             pedestrians: vec![],
             obstacles: vec![],
         };
-        self.initial_scene();
+        self.initial_scene()?;
         self.outcome = self.evaluate_outcome();
         Ok(())
     }
