@@ -316,7 +316,7 @@ impl Map {
             quick_xml::de::from_str(net_text).map_err(|e| net_err(format!("XML: {e}")))?;
         let rou: net::RoutesFile =
             quick_xml::de::from_str(rou_text).map_err(|e| rou_err(format!("XML: {e}")))?;
-        if !(window > 0.0) {
+        if window.is_nan() || window <= 0.0 {
             return Err(Error::InvalidArgument(format!(
                 "window must be positive, got {window}"
             )));
