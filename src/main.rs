@@ -116,6 +116,19 @@ enum Command {
         #[command(flatten)]
         map: MapArgs,
     },
+    /// Write a building as a SUMO additional file of `<poly>` shapes (the mirror's geometry).
+    Obstacles {
+        /// west|east
+        #[arg(long)]
+        side: String,
+        /// Width of the building along the main road (m).
+        #[arg(long, default_value_t = 18.75)]
+        width: f64,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        map: MapArgs,
+    },
     /// Print what the map derived from the network: routes, priorities, conflicts, crossings.
     Map {
         #[command(flatten)]
@@ -323,6 +336,31 @@ fn run(cli: Cli) -> Result<()> {
                 frame.observation.real_count(),
                 frame.observation.phantom_count()
             );
+            Ok(())
+        }
+        Command::Obstacles {
+            side,
+            width,
+            out,
+            map,
+        } => {
+            use safeturn::obstacles::{Side, building, to_poly_xml};
+            let side = match side.as_str() {
+                "west" => Side::West,
+                "east" => Side::East,
+                _ => {
+                    return Err(Error::InvalidArgument(format!(
+                        "unknown side '{side}'; valid: west, east"
+                    )));
+                }
+            };
+            let map = map.load(&params)?;
+            let xml = to_poly_xml(&[building(&map, side, width)?]);
+            std::fs::write(&out, xml).map_err(|e| Error::Write {
+                path: out.clone(),
+                source: e,
+            })?;
+            println!("wrote {}", out.display());
             Ok(())
         }
         Command::Map { map } => {
