@@ -9,7 +9,8 @@ use crate::error::{Error, Result};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SensorSpec {
     pub perfect: bool,
-    /// Position noise standard deviation: `base + per_m * distance` (m).
+    /// Position noise standard deviation: `base + per_m * distance` (m), the distance being
+    /// from the ego's front bumper centre to the target's centre.
     pub pos_sigma: (f64, f64),
     /// Speed noise standard deviation: `base + per_m * distance` (m/s).
     pub vel_sigma: (f64, f64),

@@ -544,3 +544,78 @@ fn previous_observation_belief_is_the_latest_observation() {
     assert_eq!(u.name(), "previous");
     let _: Vec2 = u.belief().most_likely().ego.pos;
 }
+
+#[test]
+fn render_draws_a_blocked_sight_line_as_well_formed_svg() {
+    let m = Arc::new(map());
+    let params = Params::default();
+    let sc = Scenario::get("b").unwrap();
+    let seed = safeturn::seed::episode_seed(29, "b", 0);
+    let frame = safeturn::render::capture(
+        &m,
+        &params,
+        &sc,
+        PolicyKind::RuleBased,
+        UpdaterKind::Previous,
+        seed,
+        0,
+    )
+    .unwrap();
+    assert_eq!(frame.truth.step, 0);
+    assert!(
+        frame.sight_lines.iter().all(|l| !l.visible),
+        "b starts occluded"
+    );
+    let svg = safeturn::render::svg(&m, &frame, "test");
+    assert!(
+        svg.contains("stroke=\"#d62728\""),
+        "blocked sight line drawn"
+    );
+    assert!(svg.contains("url(#hatch)"), "building drawn");
+    let mut reader = quick_xml::Reader::from_str(&svg);
+    let mut elements = 0;
+    loop {
+        match reader.read_event() {
+            Ok(quick_xml::events::Event::Eof) => break,
+            Ok(quick_xml::events::Event::Start(_) | quick_xml::events::Event::Empty(_)) => {
+                elements += 1
+            }
+            Ok(_) => {}
+            Err(e) => panic!("malformed SVG: {e}"),
+        }
+    }
+    assert!(elements > 50, "{elements}");
+    // A step past the episode's end draws its last step.
+    let last = safeturn::render::capture(
+        &m,
+        &params,
+        &sc,
+        PolicyKind::RuleBased,
+        UpdaterKind::Previous,
+        seed,
+        100_000,
+    )
+    .unwrap();
+    assert!(last.truth.step > 0 && last.truth.step < params.max_steps);
+}
+
+#[test]
+fn evaluation_records_the_updater() {
+    let m = Arc::new(map());
+    let pb = indicatif::ProgressBar::hidden();
+    let (results, rec) = safeturn::eval::evaluate(
+        &m,
+        &Params::default(),
+        &Scenario::get("a").unwrap(),
+        PolicyKind::RuleBased,
+        UpdaterKind::Previous,
+        50,
+        1,
+        &pb,
+    )
+    .unwrap();
+    assert_eq!(results.len(), 50);
+    assert_eq!(rec.updater, "previous");
+    let json = serde_json::to_string(&rec).unwrap();
+    assert!(json.contains("\"updater\":\"previous\""), "{json}");
+}
