@@ -2,24 +2,38 @@
 
 use std::sync::Arc;
 
-use safeturn::eval::{self, run_episode};
+use safeturn::belief::{PreviousObservation, UpdaterKind};
+use safeturn::eval::{self, Controller, run_episode};
 use safeturn::map::Map;
 use safeturn::params::Params;
 use safeturn::policy::{PolicyKind, RuleBased};
 use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
+use safeturn::sensor::Sensor;
 use safeturn::world::{MirrorWorld, World};
+
+/// Runs one episode with the scenario's sensor and the rule-based ego; one row per step.
+fn episode(w: &mut MirrorWorld, params: &Params, seed: u64) -> (Vec<String>, Outcome) {
+    let mut sensor = Sensor::new(w.scenario().sensor).unwrap();
+    let mut updater = PreviousObservation::default();
+    let ctl = Controller {
+        sensor: &mut sensor,
+        updater: &mut updater,
+        policy: &mut RuleBased,
+    };
+    let mut rows = Vec::new();
+    let (outcome, _) = run_episode(w, ctl, params, seed, |v| {
+        rows.push(format!("{} {:?} {:?}", v.action, v.truth, v.observation));
+    })
+    .unwrap();
+    (rows, outcome)
+}
 
 fn trajectory(seed: u64, scenario: &str) -> (Vec<String>, Outcome) {
     let map = Arc::new(Map::load_default().unwrap());
     let params = Params::default();
     let mut w = MirrorWorld::new(map, params, Scenario::get(scenario).unwrap());
-    let mut rows = Vec::new();
-    let (outcome, _) = run_episode(&mut w, &mut RuleBased, &params, seed, |scene, a| {
-        rows.push(format!("{a} {:?}", scene));
-    })
-    .unwrap();
-    (rows, outcome)
+    episode(&mut w, &params, seed)
 }
 
 #[test]
@@ -38,14 +52,7 @@ fn reset_reproduces_an_episode_after_another_one() {
     let map = Arc::new(Map::load_default().unwrap());
     let params = Params::default();
     let mut w = MirrorWorld::new(map, params, Scenario::get("c").unwrap());
-    let run = |w: &mut MirrorWorld, seed| {
-        let mut steps = Vec::new();
-        run_episode(w, &mut RuleBased, &params, seed, |s, _| {
-            steps.push(format!("{s:?}"))
-        })
-        .unwrap();
-        steps
-    };
+    let run = |w: &mut MirrorWorld, seed| episode(w, &params, seed).0;
     let first = run(&mut w, 7);
     let _ = run(&mut w, 8);
     assert_eq!(first, run(&mut w, 7));
@@ -162,6 +169,7 @@ fn rule_based_is_collision_free_with_perfect_observation_in_c_and_d() {
             &sc,
             PolicyKind::RuleBased,
             &Default::default(),
+            UpdaterKind::Previous,
             500,
             3,
             &pb,
@@ -198,6 +206,7 @@ fn one_and_two_threads_give_identical_json() {
                         &sc,
                         PolicyKind::RuleBased,
                         &Default::default(),
+                        UpdaterKind::Previous,
                         300,
                         11,
                         &pb,

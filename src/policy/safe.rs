@@ -2,10 +2,10 @@
 //! deems it safe, otherwise the safest action.
 
 use super::{Policy, RuleBased};
+use crate::belief::Belief;
 use crate::checker::{SharedTable, safe_actions, safest_action};
 use crate::map::Map;
 use crate::params::Params;
-use crate::scene::Scene;
 
 pub struct SafeRuleBased {
     pub table: SharedTable,
@@ -26,9 +26,9 @@ impl Policy for SafeRuleBased {
         "safe-rule-based"
     }
 
-    fn act(&mut self, map: &Map, params: &Params, perceived: &Scene) -> usize {
-        let a = self.rule.act(map, params, perceived);
-        let ps = self.table.ps_scene(map, perceived);
+    fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
+        let a = self.rule.act(map, params, belief);
+        let ps = self.table.ps_scene(map, belief.most_likely());
         if safe_actions(&ps, self.table.meta.checker.threshold)[a] {
             a
         } else {
