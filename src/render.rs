@@ -28,6 +28,7 @@ pub struct Frame {
 
 /// Runs the episode of `seed` on the mirror and keeps step `step` (or the last step before the
 /// episode ended).
+#[allow(clippy::too_many_arguments)]
 pub fn capture(
     map: &Arc<Map>,
     params: &Params,

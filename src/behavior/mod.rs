@@ -156,10 +156,24 @@ pub fn driver_accel(
     // Intersection rule, until the vehicle has left every conflict zone.
     let passed = route.foes.iter().all(|c| me.s > c.end);
     if !passed {
-        let engaged = front > route.stop_line_s;
+        // Committed once it cannot stop before the first zone where it must yield anymore
+        // (the original: within 7.5 m of the centre). Before that it stops at the stop line,
+        // or just before that zone once its front is past the line.
+        let zone = route
+            .foes
+            .iter()
+            .filter(|c| c.yields)
+            .map(|c| c.start - me.s)
+            .fold(f64::INFINITY, f64::min);
+        let committed = zone <= 0.0 || me.v * me.v / (2.0 * driver.d_max) >= zone;
         let j = junction_state(map, params, driver, idx, &me);
-        if !j.gap_ok && !engaged {
-            a = a.min(stop_accel(driver, me.v, route.stop_line_s - front));
+        if !j.gap_ok && !committed {
+            let dist = if front <= route.stop_line_s {
+                route.stop_line_s - front
+            } else {
+                zone
+            };
+            a = a.min(stop_accel(driver, me.v, dist));
         }
         if let Some(dist) = j.occupied_ahead {
             a = a.min(stop_accel(driver, me.v, dist));
