@@ -45,9 +45,16 @@ impl MapArgs {
 
 #[derive(Args, Clone)]
 struct TableArgs {
-    /// Grid of the model checker: paper (2 m, 2 m/s, pedestrians 1 m) or coarse (for tests).
+    /// Grid of the model checker: paper (2 m, 2 m/s, pedestrians 1 m), coarse (4 m, 5 m/s,
+    /// 2.5 m) or tiny (8 m, 5 m/s, 5 m; small enough to export).
     #[arg(long, default_value = "paper")]
     resolution: String,
+    /// Appearance probability of a car per model step (default: the checker's).
+    #[arg(long)]
+    car_birth: Option<f64>,
+    /// Appearance probability of a pedestrian per model step (default: the checker's).
+    #[arg(long)]
+    ped_birth: Option<f64>,
     /// Directory of cached P_S tables.
     #[arg(long, default_value_os_t = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("cache"))]
     tables: PathBuf,
@@ -58,15 +65,26 @@ impl TableArgs {
         let res = match self.resolution.as_str() {
             "paper" => Resolution::PAPER,
             "coarse" => Resolution::COARSE,
+            "tiny" => Resolution { pos: 8.0, vel: 5.0, ped_pos: 5.0 },
             other => {
                 return Err(Error::InvalidArgument(format!(
-                    "unknown resolution '{other}'; valid: paper, coarse"
+                    "unknown resolution '{other}'; valid: paper, coarse, tiny"
                 )));
             }
         };
+        let d = CheckerParams::default();
+        let birth = |p: Option<f64>, default: f64, flag: &str| match p {
+            Some(p) if !(0.0..=1.0).contains(&p) => Err(Error::InvalidArgument(format!(
+                "--{flag} must be a probability, got {p}"
+            ))),
+            Some(p) => Ok(p),
+            None => Ok(default),
+        };
         Ok(CheckerParams {
             res,
-            ..CheckerParams::default()
+            car_birth: birth(self.car_birth, d.car_birth, "car-birth")?,
+            ped_birth: birth(self.ped_birth, d.ped_birth, "ped-birth")?,
+            ..d
         })
     }
 
@@ -130,6 +148,19 @@ enum Command {
         /// Rebuild even if a cached table exists.
         #[arg(long)]
         force: bool,
+        /// Export the model's part reachable from the ego's start (every car with no
+        /// pedestrian, every pedestrian with no car) in Storm's explicit format to DIR.
+        #[arg(long)]
+        export: Option<PathBuf>,
+        /// With --export: check the export with stormpy (scripts/setup-storm.sh) and compare.
+        #[arg(long, requires = "export")]
+        storm: bool,
+        /// Monte Carlo validation: follow the safest policy in the mirror from N sampled states.
+        #[arg(long)]
+        validate: Option<usize>,
+        /// Episodes per sampled state for --validate.
+        #[arg(long, default_value_t = 20)]
+        validate_episodes: u32,
         #[command(flatten)]
         map: MapArgs,
         #[command(flatten)]
@@ -361,9 +392,25 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Check { force, map, table } => {
+        Command::Check {
+            force,
+            export,
+            storm,
+            validate,
+            validate_episodes,
+            map,
+            table,
+        } => {
             let map = map.load(&params)?;
             let checker = table.checker()?;
+            if let Some(dir) = export {
+                return export_and_compare(&map, &params, &checker, &dir, storm);
+            }
+            if let Some(n) = validate {
+                let map = Arc::new(map);
+                let (t, _) = PsTable::load_or_build(&table.tables, &map, &params, &checker, true)?;
+                return run_validation(&map, &params, &t, n, validate_episodes);
+            }
             let path = PsTable::cache_path(&table.tables, &map, &params, &checker)?;
             if path.exists() && !force {
                 let t = PsTable::load_or_build(&table.tables, &map, &params, &checker, false)?.0;
@@ -543,6 +590,101 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
         if threads == rayon::current_num_threads() {
             break;
         }
+    }
+    Ok(())
+}
+
+fn export_and_compare(
+    map: &Map,
+    params: &Params,
+    checker: &CheckerParams,
+    dir: &std::path::Path,
+    storm: bool,
+) -> Result<()> {
+    use safeturn::checker::explicit::export_reachable;
+    let hidden = indicatif::ProgressBar::hidden();
+    let model = checker::Model::build(map, params, checker, &hidden);
+    let t0 = Instant::now();
+    let (v, sweeps, _, _) = checker::solve(&model, &hidden);
+    let factorized_s = t0.elapsed().as_secs_f64();
+    let g = &model.grid;
+    let mut initial = Vec::new();
+    for c in 0..g.n_car {
+        initial.push(g.state(g.ego_index(0, 0), c, g.ped_absent()));
+    }
+    for p in 0..g.n_ped - 1 {
+        initial.push(g.state(g.ego_index(0, 0), g.car_absent(), p));
+    }
+    let (mdp, init) = export_reachable(&model, &initial);
+    mdp.write_storm(dir, &init)?;
+    println!(
+        "exported {} states, {} transitions to {} (grid {} states; our factorized solve {:.3} s, {} sweeps)",
+        mdp.n_states(),
+        mdp.n_transitions(),
+        dir.display(),
+        g.n_states(),
+        factorized_s,
+        sweeps
+    );
+    let t0 = Instant::now();
+    let (oracle, osweeps) = mdp.reach_avoid(1e-12, 10_000_000);
+    let explicit_s = t0.elapsed().as_secs_f64();
+    let ours: Vec<f64> = mdp.origin.iter().map(|&st| v[st]).collect();
+    let diff = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    println!(
+        "explicit value iteration: {explicit_s:.3} s, {osweeps} sweeps; largest difference to the factorized solver {:.2e}",
+        diff(&ours, &oracle)
+    );
+    if !storm {
+        return Ok(());
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let python = std::env::var_os("SAFETURN_VENV")
+        .map_or_else(|| root.join(".venv"), PathBuf::from)
+        .join("bin/python");
+    let t0 = Instant::now();
+    let out = std::process::Command::new(&python)
+        .arg(root.join("scripts/storm_check.py"))
+        .arg(dir)
+        .output()
+        .map_err(|e| Error::Other(format!("cannot run {}: {e}; run scripts/setup-storm.sh", python.display())))?;
+    let storm_wall = t0.elapsed().as_secs_f64();
+    if !out.status.success() {
+        return Err(Error::Other(format!(
+            "stormpy failed (install it with scripts/setup-storm.sh): {}",
+            String::from_utf8_lossy(&out.stderr)
+        )));
+    }
+    print!("{}", String::from_utf8_lossy(&out.stdout));
+    let text = std::fs::read_to_string(dir.join("storm_values.txt")).map_err(|e| Error::io(dir, e))?;
+    let storm_v: Vec<f64> = text.lines().filter_map(|l| l.trim().parse().ok()).collect();
+    if storm_v.len() != mdp.n_states() {
+        return Err(Error::Other(format!("Storm returned {} values for {} states", storm_v.len(), mdp.n_states())));
+    }
+    println!(
+        "largest difference to Storm: factorized {:.2e}, explicit {:.2e}; wall time Storm (process, incl. parsing) {storm_wall:.3} s vs ours {:.3} s explicit / {factorized_s:.3} s factorized",
+        diff(&ours, &storm_v),
+        diff(&oracle, &storm_v),
+        explicit_s
+    );
+    Ok(())
+}
+
+fn run_validation(map: &Arc<Map>, params: &Params, table: &PsTable, n: usize, episodes: u32) -> Result<()> {
+    use safeturn::checker::validate::{calibration, validate};
+    let t0 = Instant::now();
+    let samples = validate(map, params, table, n, episodes, 3000, 7)?;
+    let rows = calibration(&samples, &[0.0, 0.5, 0.9, 0.99, 0.999, 1.0]);
+    println!(
+        "Monte Carlo validation: {n} sampled canonical states x {episodes} mirror episodes, safest policy, horizon 300 s ({:.1} s)",
+        t0.elapsed().as_secs_f64()
+    );
+    println!("{:>15} {:>7} {:>12} {:>18}", "predicted P_S", "states", "mean P_S", "empirical ± se");
+    for r in rows {
+        println!(
+            "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4}",
+            r.lo, r.hi, r.states, r.predicted_mean, r.empirical, r.empirical_se
+        );
     }
     Ok(())
 }

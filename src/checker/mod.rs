@@ -7,9 +7,11 @@
 //! each block when no value changes by more than the residual, and the stored table is rounded
 //! down. (They are not bounds on the continuous system: interpolation is an approximation.)
 
+pub mod explicit;
 pub mod grid;
 pub mod model;
 pub mod table;
+pub mod validate;
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -40,10 +42,10 @@ pub struct SolveStats {
 /// Solves the model: the ego never moves backwards, so the ego-position blocks are solved from
 /// the goal backwards, each by Jacobi sweeps until its residual is reached (successors lie in
 /// the same or later blocks). Deterministic for any number of threads.
-pub fn solve(model: &Model, progress: &indicatif::ProgressBar) -> (Vec<f32>, usize, usize, f64) {
+pub fn solve(model: &Model, progress: &indicatif::ProgressBar) -> (Vec<f64>, usize, usize, f64) {
     let g = &model.grid;
     let n = g.n_states();
-    let mut v: Vec<f32> = (0..n)
+    let mut v: Vec<f64> = (0..n)
         .map(|st| model.terminal_value(st).unwrap_or(0.0))
         .collect();
     let block = g.speed.n * g.n_car * g.n_ped;
@@ -51,7 +53,7 @@ pub fn solve(model: &Model, progress: &indicatif::ProgressBar) -> (Vec<f32>, usi
     progress.set_length(n_blocks as u64);
     progress.set_position(1);
     let (mut sweeps, mut max_block, mut worst) = (0, 0, 0.0f64);
-    let mut next = vec![0f32; block];
+    let mut next = vec![0f64; block];
     for b in (0..n_blocks - 1).rev() {
         let range = b * block..(b + 1) * block;
         let mut k = 0;
@@ -66,7 +68,7 @@ pub fn solve(model: &Model, progress: &indicatif::ProgressBar) -> (Vec<f32>, usi
                         let st = range.start + ci * 2048 + j;
                         let best = match model.terminal_value(st) {
                             Some(t) => t,
-                            None => model.backup(st, vr, sc) as f32,
+                            None => model.backup(st, vr, sc),
                         };
                         r = r.max(f64::from((best - vr[st]).abs()));
                         *o = best;

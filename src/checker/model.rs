@@ -228,7 +228,7 @@ impl Model {
     }
 
     /// Value of a terminal state (collision 0, goal 1), or None.
-    pub fn terminal_value(&self, st: usize) -> Option<f32> {
+    pub fn terminal_value(&self, st: usize) -> Option<f64> {
         let (e, c, p) = self.grid.split(st);
         if self.is_collision(e, c, p) {
             Some(0.0)
@@ -291,12 +291,12 @@ impl Model {
     }
 
     /// Q(s, a) = Σ T(s'|s, a) V(s') for the four actions, with terminal states fixed.
-    pub fn q_values(&self, st: usize, v: &[f32], sc: &mut Scratch) -> [f64; 4] {
+    pub fn q_values(&self, st: usize, v: &[f64], sc: &mut Scratch) -> [f64; 4] {
         match self.terminal_value(st) {
             Some(t) => [f64::from(t); 4],
             None => {
                 let (r, p_self) = self.q_parts(st, v, sc);
-                std::array::from_fn(|a| r[a] + p_self[a] * f64::from(v[st]))
+                std::array::from_fn(|a| r[a] + p_self[a] * v[st])
             }
         }
     }
@@ -304,7 +304,7 @@ impl Model {
     /// The Bellman backup with the self-loop solved exactly: for each action Q = p·V + r,
     /// where p is the probability of staying in `st`; the fixed point of V = max_a Q(a) is
     /// max_a r_a / (1 - p_a). Non-terminal states only.
-    pub fn backup(&self, st: usize, v: &[f32], sc: &mut Scratch) -> f64 {
+    pub fn backup(&self, st: usize, v: &[f64], sc: &mut Scratch) -> f64 {
         let (r, p_self) = self.q_parts(st, v, sc);
         (0..4)
             .map(|a| {
@@ -319,7 +319,7 @@ impl Model {
     }
 
     /// (Σ over successors other than `st` of T·V, probability of `st` itself) per action.
-    fn q_parts(&self, st: usize, v: &[f32], sc: &mut Scratch) -> ([f64; 4], [f64; 4]) {
+    fn q_parts(&self, st: usize, v: &[f64], sc: &mut Scratch) -> ([f64; 4], [f64; 4]) {
         self.successors(st, sc);
         let g = &self.grid;
         sc.w_cache.clear();
@@ -338,7 +338,7 @@ impl Model {
                                 if row + p == st {
                                     s += wc * wp;
                                 } else {
-                                    w += wc * wp * f64::from(v[row + p]);
+                                    w += wc * wp * v[row + p];
                                 }
                             }
                         }

@@ -71,6 +71,22 @@ impl MirrorWorld {
         }
     }
 
+    /// Starts an episode from a given ground-truth scene (cars must carry their routes);
+    /// appearances and noise then follow the scenario with the seed's stream.
+    pub fn reset_to(&mut self, seed: u64, scene: Scene) -> Result<()> {
+        if scene.cars.iter().any(|c| c.route.is_none()) {
+            return Err(crate::error::Error::InvalidArgument(
+                "a mirror scene needs every car's route".into(),
+            ));
+        }
+        self.rng = rng(seed, Stream::World);
+        let max_id = scene.cars.iter().map(|c| c.id).chain(scene.pedestrians.iter().map(|p| p.id)).max();
+        self.next_id = max_id.map_or(1, |m| m + 1);
+        self.scene = scene;
+        self.outcome = self.evaluate_outcome();
+        Ok(())
+    }
+
     pub fn params(&self) -> &Params {
         &self.params
     }

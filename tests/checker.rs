@@ -1,0 +1,217 @@
+//! The model checker on small real models: transition rows, agreement with an explicit solver
+//! and with Storm, monotonicity of the decomposition, and the table file.
+
+use std::path::Path;
+use std::process::Command;
+
+use rand::{RngExt, SeedableRng};
+use safeturn::checker::explicit::export_reachable;
+use safeturn::checker::{CheckerParams, Model, PsTable, Resolution, Scratch, TableMeta, build_table, solve};
+use safeturn::geometry::v2;
+use safeturn::map::Map;
+use safeturn::params::Params;
+use safeturn::scene::{Car, EgoState, OnCrossing, Pedestrian, Scene};
+
+/// A very coarse grid: small enough for explicit exports.
+const TINY: Resolution = Resolution { pos: 8.0, vel: 5.0, ped_pos: 5.0 };
+
+fn model(res: Resolution, car_birth: f64, ped_birth: f64) -> (Map, Model) {
+    let map = Map::load_default().unwrap();
+    let checker = CheckerParams { res, car_birth, ped_birth, residual: 1e-12, ..CheckerParams::default() };
+    let m = Model::build(&map, &Params::default(), &checker, &indicatif::ProgressBar::hidden());
+    (map, m)
+}
+
+#[test]
+fn transition_rows_sum_to_one() {
+    let (_, m) = model(Resolution::COARSE, 0.1, 0.1);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut sc = Scratch::default();
+    let mut checked = 0;
+    for _ in 0..5000 {
+        let st = rng.random_range(0..m.n_states());
+        if m.terminal_value(st).is_some() {
+            continue;
+        }
+        m.successors(st, &mut sc);
+        let car: f64 = sc.car.iter().map(|x| x.1).sum();
+        let ped: f64 = sc.ped.iter().map(|x| x.1).sum();
+        assert!((car - 1.0).abs() < 1e-9 && (ped - 1.0).abs() < 1e-9, "state {st}: {car} {ped}");
+        for a in 0..4 {
+            let ego: f64 = sc.ego[a].iter().map(|x| x.1).sum();
+            assert!((ego - 1.0).abs() < 1e-9, "state {st} action {a}: {ego}");
+            assert!(sc.ego[a].iter().chain(&sc.car).chain(&sc.ped).all(|x| x.1 > 0.0));
+        }
+        checked += 1;
+    }
+    assert!(checked > 1000);
+}
+
+/// Exports the part reachable from the ego's start with the given car / pedestrian states.
+fn export(m: &Model, cars: bool, peds: bool) -> (safeturn::checker::explicit::ExplicitMdp, Vec<usize>) {
+    let g = &m.grid;
+    let mut initial = Vec::new();
+    for c in 0..g.n_car {
+        for p in 0..g.n_ped {
+            let wanted = (cars && p == g.ped_absent()) || (peds && c == g.car_absent());
+            if wanted {
+                initial.push(g.state(g.ego_index(0, 0), c, p));
+            }
+        }
+    }
+    export_reachable(m, &initial)
+}
+
+#[test]
+fn factorized_solver_agrees_with_the_explicit_oracle() {
+    for (cb, pb, cars, peds) in [(0.1, 0.0, true, false), (0.0, 0.1, false, true)] {
+        let (_, m) = model(TINY, cb, pb);
+        let (v, _, _, _) = solve(&m, &indicatif::ProgressBar::hidden());
+        let (mdp, _) = export(&m, cars, peds);
+        assert!(mdp.n_states() > 100, "{}", mdp.n_states());
+        let (oracle, _) = mdp.reach_avoid(1e-13, 1_000_000);
+        for (i, &st) in mdp.origin.iter().enumerate() {
+            assert!((v[st] - oracle[i]).abs() < 1e-6, "state {st}: {} vs {}", v[st], oracle[i]);
+        }
+        // Not trivial: both safe and unsafe starts exist.
+        assert!(oracle.iter().any(|&x| x > 0.99) && oracle.iter().any(|&x| x > 0.0 && x < 0.9));
+    }
+}
+
+#[test]
+fn storm_agrees_on_every_exported_state() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let python = root.join(".venv/bin/python");
+    let has_storm = python.exists()
+        && Command::new(&python).args(["-c", "import stormpy"]).status().is_ok_and(|s| s.success());
+    if !has_storm {
+        assert!(std::env::var_os("CI").is_none(), "stormpy missing: run scripts/setup-storm.sh (CI must)");
+        eprintln!("skipped: stormpy not installed; run scripts/setup-storm.sh");
+        return;
+    }
+    for (cb, pb, cars, peds) in [(0.1, 0.0, true, false), (0.0, 0.1, false, true)] {
+        let (_, m) = model(TINY, cb, pb);
+        let (v, _, _, _) = solve(&m, &indicatif::ProgressBar::hidden());
+        let (mdp, init) = export(&m, cars, peds);
+        let dir = tempfile::tempdir().unwrap();
+        mdp.write_storm(dir.path(), &init).unwrap();
+        let out = Command::new(&python)
+            .arg(root.join("scripts/storm_check.py"))
+            .arg(dir.path())
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let text = std::fs::read_to_string(dir.path().join("storm_values.txt")).unwrap();
+        let storm: Vec<f64> = text.lines().map(|l| l.parse().unwrap()).collect();
+        assert_eq!(storm.len(), mdp.n_states());
+        let worst = mdp
+            .origin
+            .iter()
+            .zip(&storm)
+            .map(|(&st, &s)| (v[st] - s).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6, "largest difference to Storm {worst:e}");
+    }
+}
+
+/// One coarse table shared by the tests of this file.
+fn coarse_table() -> (Map, &'static PsTable) {
+    static TABLE: std::sync::OnceLock<PsTable> = std::sync::OnceLock::new();
+    let map = Map::load_default().unwrap();
+    let t = TABLE.get_or_init(|| {
+        let checker = CheckerParams { res: Resolution::COARSE, ..CheckerParams::default() };
+        build_table(&map, &Params::default(), &checker, false).unwrap().0
+    });
+    (map, t)
+}
+
+fn ego(map: &Map, s: f64, v: f64) -> EgoState {
+    let (pos, heading) = map.ego().pose(s);
+    EgoState { s, speed: v, pos, heading }
+}
+
+#[test]
+fn decomposition_never_rises_when_entities_are_added() {
+    let (map, t) = coarse_table();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let ego_start = map.ego().stop_line_s - 2.0;
+    for _ in 0..300 {
+        let mut scene = Scene {
+            step: 0,
+            ego: ego(&map, ego_start + rng.random_range(0.0..20.0), rng.random_range(0.0..8.0)),
+            cars: vec![],
+            pedestrians: vec![],
+            obstacles: vec![],
+        };
+        let mut prev = t.ps_scene(&map, &scene);
+        for k in 0..4 {
+            if k % 2 == 0 {
+                let r = map.car_routes[rng.random_range(0..map.car_routes.len())];
+                let s = rng.random_range(map.routes[r].window_entry_s..map.routes[r].window_exit_s);
+                let (pos, heading) = map.routes[r].pose(s);
+                scene.cars.push(Car { id: k, pos, heading, speed: rng.random_range(0.0..10.0), route: None });
+            } else {
+                let c = rng.random_range(0..map.crossings.len());
+                let s = rng.random_range(0.0..map.crossings[c].path.length());
+                let (pos, heading) = map.crossings[c].path.to_world(s, 0.0);
+                let on = Some(OnCrossing { crossing: c, s, t: 0.0, dir: 1.0 });
+                scene.pedestrians.push(Pedestrian { id: 100 + k, pos, heading, speed: 1.0, on });
+            }
+            let now = t.ps_scene(&map, &scene);
+            for a in 0..4 {
+                assert!(now[a] <= prev[a] + 1e-12, "adding an entity raised P_S: {prev:?} -> {now:?}");
+                assert!((0.0..=1.0).contains(&now[a]));
+            }
+            prev = now;
+        }
+    }
+}
+
+#[test]
+fn p_s_makes_sense_on_clear_cases() {
+    let (map, t) = coarse_table();
+    let start = ego(&map, map.ego().stop_line_s - 2.0, 0.0);
+    let empty = Scene { step: 0, ego: start, cars: vec![], pedestrians: vec![], obstacles: vec![] };
+    let ps = t.ps_scene(&map, &empty);
+    assert!(ps[3] > 0.99, "an empty junction is safe to enter: {ps:?}");
+    // A westbound car at 10 m/s just before the junction: entering now is unsafe, waiting is not.
+    let r = map.route_by_id("EW").unwrap();
+    let (pos, heading) = map.routes[r].pose(map.routes[r].stop_line_s - 6.0);
+    let car = Car { id: 1, pos, heading, speed: 10.0, route: None };
+    let busy = Scene { cars: vec![car], ..empty.clone() };
+    let ps = t.ps_scene(&map, &busy);
+    assert!(ps[0] > 0.99 && ps[3] < ps[0], "brake beats accelerate: {ps:?}");
+    let _ = v2(0.0, 0.0);
+}
+
+#[test]
+fn table_file_round_trips_and_rejects_bad_files() {
+    let (map, t) = coarse_table();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ps.bin");
+    t.save(&path).unwrap();
+    let expected = TableMeta::new(&map, &Params::default(), &t.meta.checker, &t.grid, None).unwrap();
+    let back = PsTable::load(&path, &map, &expected).unwrap();
+    assert_eq!(back.values(), t.values());
+
+    let bytes = std::fs::read(&path).unwrap();
+    let mut flipped = bytes.clone();
+    let n = flipped.len();
+    flipped[n - 100] ^= 0x40;
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("truncated", bytes[..bytes.len() / 2].to_vec(), "truncated"),
+        ("flipped", flipped, "checksum"),
+        ("garbage", b"hello world, not a table at all".to_vec(), "not a safeturn P_S table"),
+    ];
+    for (name, data, needle) in cases {
+        let p = dir.path().join(name);
+        std::fs::write(&p, data).unwrap();
+        let e = PsTable::load(&p, &map, &expected).err().expect("must be rejected").to_string();
+        assert!(e.contains(needle) && e.contains("safeturn check"), "{name}: {e}");
+    }
+    // A table built for other parameters is refused.
+    let other = CheckerParams { threshold: 0.9, ..t.meta.checker };
+    let other_meta = TableMeta::new(&map, &Params::default(), &other, &t.grid, None).unwrap();
+    let e = PsTable::load(&path, &map, &other_meta).err().unwrap().to_string();
+    assert!(e.contains("other checker parameters"), "{e}");
+}
