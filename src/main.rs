@@ -11,6 +11,8 @@ use safeturn::eval::{self, Controller, EvalRecord};
 use safeturn::map::Map;
 use safeturn::params::Params;
 use safeturn::policy::{PolicyContext, PolicyKind};
+use safeturn::rl::dqn::{self, TrainConfig};
+use safeturn::rl::model::QNet;
 use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
 use safeturn::sensor::Sensor;
@@ -51,6 +53,9 @@ struct TableArgs {
     /// Directory of cached P_S tables.
     #[arg(long, default_value_os_t = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("cache"))]
     tables: PathBuf,
+    /// Directory of the trained Q-networks (safe-rl.json, rl.json).
+    #[arg(long, default_value_os_t = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models"))]
+    models: PathBuf,
 }
 
 impl TableArgs {
@@ -77,9 +82,26 @@ impl TableArgs {
         params: &Params,
         policies: &[PolicyKind],
     ) -> Result<PolicyContext> {
-        if !policies.iter().any(|p| p.needs_table()) {
-            return Ok(PolicyContext::default());
+        let mut ctx = PolicyContext::default();
+        for p in policies {
+            let Some(name) = p.model_name() else { continue };
+            let net = Arc::new(QNet::load(
+                &self.models.join(format!("{name}.json")),
+                &params.ego_actions,
+            )?);
+            match p {
+                PolicyKind::SafeRl => ctx.safe_rl = Some(net),
+                _ => ctx.rl = Some(net),
+            }
         }
+        if policies.iter().any(|p| p.needs_table()) {
+            ctx.table = Some(self.table(map, params)?);
+        }
+        Ok(ctx)
+    }
+
+    /// The P_S table at this resolution, loaded from the cache or built.
+    fn table(&self, map: &Map, params: &Params) -> Result<checker::SharedTable> {
         let checker = self.checker()?;
         let cached = PsTable::cache_path(&self.tables, map, params, &checker)?.exists();
         if !cached {
@@ -89,9 +111,7 @@ impl TableArgs {
             );
         }
         let (table, _) = PsTable::load_or_build(&self.tables, map, params, &checker, true)?;
-        Ok(PolicyContext {
-            table: Some(std::sync::Arc::new(table)),
-        })
+        Ok(Arc::new(table))
     }
 }
 
@@ -120,6 +140,65 @@ enum Command {
         /// JSON output: one record per (scenario, policy), rewritten after each pair.
         #[arg(long)]
         out: Option<PathBuf>,
+        #[command(flatten)]
+        map: MapArgs,
+        #[command(flatten)]
+        table: TableArgs,
+    },
+    /// Train a Q-network on the canonical scenario (double DQN): masked (safe RL, within A_safe
+    /// of the P_S table, reward 1 at the goal) or plain (reward -1 collision, +1 goal). Writes
+    /// NAME.json (the best network by evaluation), NAME.last.json, NAME.curve.csv,
+    /// NAME.curve.svg and NAME.train.json (settings, wall time, figures).
+    Train {
+        /// Masked (safe-RL) training.
+        #[arg(long, conflicts_with = "plain", required_unless_present = "plain")]
+        masked: bool,
+        /// Plain RL training, no mask.
+        #[arg(long)]
+        plain: bool,
+        /// Training decisions (environment transitions).
+        #[arg(long, default_value_t = 300_000)]
+        steps: u64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output path without extension, e.g. models/safe-rl.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 5e-4)]
+        lr: f32,
+        #[arg(long, default_value_t = 32)]
+        batch: usize,
+        /// Discount per decision.
+        #[arg(long, default_value_t = 0.95)]
+        gamma: f32,
+        #[arg(long, default_value_t = 400_000)]
+        buffer: usize,
+        /// Simulator steps (0.1 s) per training decision.
+        #[arg(long, default_value_t = 5)]
+        action_repeat: u32,
+        #[arg(long, default_value_t = 1)]
+        train_freq: u64,
+        /// Target-network copy period (gradient steps).
+        #[arg(long, default_value_t = 2000)]
+        target_update: u64,
+        /// Fraction of the steps over which ε decays linearly from 1 to 0.01.
+        #[arg(long, default_value_t = 0.5)]
+        eps_fraction: f64,
+        /// Prioritized replay (α 0.6, β 0.4, ε 1e-3).
+        #[arg(long)]
+        prioritized: bool,
+        /// Birth probability of a car and of a pedestrian per 0.1 s step.
+        #[arg(long, default_value_t = 0.1)]
+        birth: f64,
+        /// Evaluations during training (evenly spaced, the last at the end).
+        #[arg(long, default_value_t = 20)]
+        evals: u64,
+        /// Episodes per evaluation.
+        #[arg(long, default_value_t = 200)]
+        eval_episodes: u64,
+        /// Threads of the periodic evaluation (training itself is single-threaded).
+        #[arg(long)]
+        threads: Option<usize>,
         #[command(flatten)]
         map: MapArgs,
         #[command(flatten)]
@@ -212,6 +291,20 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Decision time of one policy call (decomposition, P_S lookups, Q evaluations) with 1 to
+    /// 10 cars and one pedestrian, one thread (the paper's Fig. 6).
+    Decision {
+        /// Calls per configuration.
+        #[arg(long, default_value_t = 2000)]
+        calls: u64,
+        /// Comma-separated policies to time.
+        #[arg(long, default_value = "safe-rl,rl")]
+        policy: String,
+        #[command(flatten)]
+        map: MapArgs,
+        #[command(flatten)]
+        table: TableArgs,
+    },
     /// Mirror simulator throughput with the rule-based ego: episodes/s and entity-steps/s.
     Mirror {
         #[arg(long, default_value = "e")]
@@ -361,6 +454,54 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
+        Command::Train {
+            masked,
+            plain: _,
+            steps,
+            seed,
+            out,
+            lr,
+            batch,
+            gamma,
+            buffer,
+            action_repeat,
+            train_freq,
+            target_update,
+            eps_fraction,
+            prioritized,
+            birth,
+            evals,
+            eval_episodes,
+            threads,
+            map,
+            table,
+        } => {
+            let mut cfg = TrainConfig::new(masked, steps, seed);
+            cfg.lr = lr;
+            cfg.batch = batch;
+            cfg.gamma = gamma;
+            cfg.buffer = buffer;
+            cfg.action_repeat = action_repeat;
+            cfg.train_freq = train_freq;
+            cfg.target_update = target_update;
+            cfg.eps_fraction = eps_fraction;
+            cfg.prioritized = prioritized.then(Default::default);
+            cfg.birth = birth;
+            cfg.eval_every = (steps / evals.max(1)).max(1);
+            cfg.eval_episodes = eval_episodes.max(1);
+            cfg.validate()?;
+            let map = Arc::new(map.load(&params)?);
+            let ps = if masked {
+                Some(table.table(&map, &params)?)
+            } else {
+                None
+            };
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()
+                .map_err(|e| Error::Other(format!("thread pool: {e}")))?;
+            train_command(&map, &params, ps, &cfg, &out, &table, &pool)
+        }
         Command::Check { force, map, table } => {
             let map = map.load(&params)?;
             let checker = table.checker()?;
@@ -475,6 +616,20 @@ fn run(cli: Cli) -> Result<()> {
             bench_mirror(&map, &params, &sc, episodes)
         }
         Command::Bench {
+            what:
+                BenchCommand::Decision {
+                    calls,
+                    policy,
+                    map,
+                    table,
+                },
+        } => {
+            let policies = PolicyKind::parse_list(&policy)?;
+            let map = map.load(&params)?;
+            let ctx = table.context(&map, &params, &policies)?;
+            bench_decision(&map, &params, &policies, &ctx, calls)
+        }
+        Command::Bench {
             what: BenchCommand::Sensor { calls, map },
         } => {
             let map = map.load(&params)?;
@@ -542,6 +697,208 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
         );
         if threads == rayon::current_num_threads() {
             break;
+        }
+    }
+    Ok(())
+}
+
+fn train_command(
+    map: &Arc<Map>,
+    params: &Params,
+    table: Option<checker::SharedTable>,
+    cfg: &TrainConfig,
+    out: &std::path::Path,
+    targs: &TableArgs,
+    pool: &rayon::ThreadPool,
+) -> Result<()> {
+    let with_ext = |ext: &str| {
+        let mut p = out.as_os_str().to_owned();
+        p.push(ext);
+        PathBuf::from(p)
+    };
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::Write {
+            path: dir.into(),
+            source: e,
+        })?;
+    }
+    let pb = indicatif::ProgressBar::new(cfg.steps);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} decisions ({per_sec}, eta {eta}) {msg}",
+        )
+        .expect("valid template"),
+    );
+    pb.set_prefix(if cfg.masked { "safe-rl" } else { "rl" });
+    let res = pool.install(|| {
+        dqn::train(map, params, table, cfg, |step, point| {
+            if step % 1000 == 0 {
+                pb.set_position(step);
+            }
+            if let Some(p) = point {
+                pb.set_message(format!(
+                    "eval goal {:.2} coll {:.3} steps {:.0}",
+                    p.eval_goal, p.eval_collision, p.eval_steps
+                ));
+                let line = format!(
+                    "step {:>8} eps {:.3} loss {:.5} | train goal {:.2} coll {:.3} | eval goal {:.3} coll {:.3} timeout {:.3} steps {:.1} | {:.0} s",
+                    p.step, p.epsilon, p.loss, p.train_goal, p.train_collision, p.eval_goal,
+                    p.eval_collision, p.eval_timeout, p.eval_steps, p.wall_s
+                );
+                if pb.is_hidden() {
+                    eprintln!("{line}");
+                } else {
+                    pb.println(line);
+                }
+            }
+        })
+    })?;
+    pb.finish_and_clear();
+    res.best.save(&with_ext(".json"))?;
+    res.last.save(&with_ext(".last.json"))?;
+    safeturn::rl::plot::write_csv(&with_ext(".curve.csv"), &res.curve)?;
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let title = format!(
+        "{name}: {} training, {} decisions, seed {}, {:.0} s wall",
+        if cfg.masked {
+            "masked (safe RL)"
+        } else {
+            "plain RL"
+        },
+        cfg.steps,
+        cfg.seed,
+        res.wall_s
+    );
+    let svg_path = with_ext(".curve.svg");
+    std::fs::write(&svg_path, safeturn::rl::plot::svg(&res.curve, &title)).map_err(|e| {
+        Error::Write {
+            path: svg_path.clone(),
+            source: e,
+        }
+    })?;
+    let best = res.curve.iter().find(|p| p.step == res.best_step).copied();
+    let summary = serde_json::json!({
+        "settings": cfg,
+        "resolution": targs.resolution,
+        "wall_s": res.wall_s,
+        "decisions_per_s": res.decisions_per_s,
+        "threads": rayon::current_num_threads(),
+        "eval_threads": pool.current_num_threads(),
+        "best_step": res.best_step,
+        "best_eval": best,
+        "last_eval": res.curve.last(),
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+    });
+    eval::write_json_atomic(&with_ext(".train.json"), &summary)?;
+    println!(
+        "trained {} decisions in {:.1} s ({:.0} decisions/s); best at step {} (score {:.4}); wrote {}.{{json,last.json,curve.csv,curve.svg,train.json}}",
+        cfg.steps,
+        res.wall_s,
+        res.decisions_per_s,
+        res.best_step,
+        best.map_or(f64::NAN, |b| b.eval_score),
+        out.display()
+    );
+    Ok(())
+}
+
+/// A scene with `n_cars` cars spread over the car routes inside the window, one pedestrian on
+/// a crossing, as the belief sees it (routes unknown).
+fn decision_scene(map: &Map, n_cars: usize) -> safeturn::scene::Scene {
+    use safeturn::scene::{Car, EgoState, OnCrossing, Pedestrian, Scene};
+    let ego_route = map.ego();
+    let s0 = ego_route.stop_line_s - map.vtypes.ego.length / 2.0;
+    let (pos, heading) = ego_route.pose(s0);
+    let mut cars = Vec::new();
+    for i in 0..n_cars {
+        let r = map.car_routes[i % map.car_routes.len()];
+        let route = &map.routes[r];
+        let s = route.window_entry_s
+            + (route.stop_line_s - route.window_entry_s)
+                * ((i / map.car_routes.len()) as f64 + 1.0)
+                / 4.0;
+        let (p, h) = route.pose(s);
+        cars.push(Car {
+            id: i as u32 + 1,
+            pos: p,
+            heading: h,
+            speed: 5.0,
+            route: None,
+        });
+    }
+    let c = &map.crossings[0];
+    let s = c.path.length() / 3.0;
+    let (p, h) = c.path.to_world(s, 0.0);
+    Scene {
+        step: 0,
+        ego: EgoState {
+            s: s0,
+            speed: 3.0,
+            pos,
+            heading,
+        },
+        cars,
+        pedestrians: vec![Pedestrian {
+            id: 101,
+            pos: p,
+            heading: h,
+            speed: 1.0,
+            on: Some(OnCrossing {
+                crossing: 0,
+                s,
+                t: 0.0,
+                dir: 1.0,
+            }),
+        }],
+        obstacles: vec![],
+    }
+}
+
+fn bench_decision(
+    map: &Map,
+    params: &Params,
+    policies: &[PolicyKind],
+    ctx: &PolicyContext,
+    calls: u64,
+) -> Result<()> {
+    if calls == 0 {
+        return Err(Error::InvalidArgument("--calls must be at least 1".into()));
+    }
+    println!(
+        "decision time per policy call (decomposition, P_S lookups, Q evaluations), 1 thread, {calls} calls each"
+    );
+    println!(
+        "{:<16} {:>5} {:>5} {:>6} {:>12} {:>12} {:>10}",
+        "policy", "cars", "peds", "pairs", "mean µs", "median µs", "max µs"
+    );
+    for &pk in policies {
+        let mut pol = pk.build(ctx)?;
+        for n in 1..=10usize {
+            let belief = safeturn::belief::Belief::new(decision_scene(map, n));
+            let pairs = (n + 1) * 2;
+            let mut times = Vec::with_capacity(calls as usize);
+            let mut sink = 0usize;
+            for _ in 0..calls {
+                let t = Instant::now();
+                sink += pol.act(map, params, std::hint::black_box(&belief));
+                times.push(t.elapsed().as_secs_f64() * 1e6);
+            }
+            std::hint::black_box(sink);
+            times.sort_by(f64::total_cmp);
+            let mean = times.iter().sum::<f64>() / times.len() as f64;
+            println!(
+                "{:<16} {:>5} {:>5} {:>6} {:>12.2} {:>12.2} {:>10.1}",
+                pk.name(),
+                n,
+                1,
+                pairs,
+                mean,
+                times[times.len() / 2],
+                times[times.len() - 1]
+            );
         }
     }
     Ok(())

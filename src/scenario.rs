@@ -177,6 +177,30 @@ impl Scenario {
         })
     }
 
+    /// The Q-networks' training environment (paper §III-B): the canonical scenario with at most
+    /// one car and one pedestrian, perfect observation, no building. Each episode starts with
+    /// one car on any route (as scenario c) and one pedestrian; after one leaves, a new one
+    /// appears with probability `birth` per 0.1 s step. Not part of `--scenario all`.
+    pub fn canonical(birth: f64) -> Scenario {
+        Scenario {
+            name: "canonical",
+            description: "training: ego, at most one car and one pedestrian, births, perfect sensing",
+            max_cars: 1,
+            max_pedestrians: 1,
+            car_birth: birth,
+            pedestrian_birth: birth,
+            birth_speeds: (4, 7),
+            initial_cars: InitialCars::One {
+                routes: vec!["EW", "ES", "WE", "WS"],
+                speeds: (0, 8),
+            },
+            initial_pedestrians: InitialPedestrians::One,
+            obstacles: ObstacleSpec::None,
+            obstacle_widths: vec![18.75],
+            sensor: SensorSpec::PERFECT,
+        }
+    }
+
     /// Parses `a|b|c|d|e|all` (or a comma-separated list) into scenarios.
     pub fn parse_list(spec: &str) -> Result<Vec<Scenario>> {
         if spec == "all" {

@@ -2,9 +2,15 @@
 //! observations, without other cars' routes), never the ground truth, and returns the index of
 //! one of the discrete ego accelerations.
 
+pub mod rl;
 pub mod safe;
 
+pub use rl::DecomposedQ;
 pub use safe::SafeRuleBased;
+
+use std::sync::Arc;
+
+use crate::rl::model::QNet;
 
 use crate::behavior::{Agent, SceneIndex, driver_accel};
 use crate::belief::Belief;
@@ -44,21 +50,37 @@ impl Policy for RuleBased {
 pub enum PolicyKind {
     RuleBased,
     SafeRuleBased,
+    /// argmax of the decomposed Q over A_safe (the safe-RL network).
+    SafeRl,
+    /// argmax of the decomposed Q, no mask (the plain-RL network).
+    Rl,
 }
 
 /// What policies are built from: the loaded offline artefacts they need.
 #[derive(Clone, Default)]
 pub struct PolicyContext {
     pub table: Option<SharedTable>,
+    /// The masked-trained Q-network (`models/safe-rl.json`).
+    pub safe_rl: Option<Arc<QNet>>,
+    /// The plain-RL Q-network (`models/rl.json`).
+    pub rl: Option<Arc<QNet>>,
 }
 
 impl PolicyKind {
-    pub const VALID: &'static str = "rule-based, safe-rule-based";
+    pub const VALID: &'static str = "rule-based, safe-rule-based, safe-rl, rl";
+    pub const ALL: [PolicyKind; 4] = [
+        PolicyKind::SafeRl,
+        PolicyKind::Rl,
+        PolicyKind::SafeRuleBased,
+        PolicyKind::RuleBased,
+    ];
 
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "rule-based" => Ok(PolicyKind::RuleBased),
             "safe-rule-based" => Ok(PolicyKind::SafeRuleBased),
+            "safe-rl" => Ok(PolicyKind::SafeRl),
+            "rl" => Ok(PolicyKind::Rl),
             _ => Err(Error::UnknownPolicy {
                 name: s.into(),
                 valid: Self::VALID.into(),
@@ -75,12 +97,23 @@ impl PolicyKind {
         match self {
             PolicyKind::RuleBased => "rule-based",
             PolicyKind::SafeRuleBased => "safe-rule-based",
+            PolicyKind::SafeRl => "safe-rl",
+            PolicyKind::Rl => "rl",
+        }
+    }
+
+    /// The Q-network file stem the policy loads from the models directory, if any.
+    pub fn model_name(self) -> Option<&'static str> {
+        match self {
+            PolicyKind::SafeRl => Some("safe-rl"),
+            PolicyKind::Rl => Some("rl"),
+            _ => None,
         }
     }
 
     /// Whether the policy needs the model checker's P_S table.
     pub fn needs_table(self) -> bool {
-        matches!(self, PolicyKind::SafeRuleBased)
+        matches!(self, PolicyKind::SafeRuleBased | PolicyKind::SafeRl)
     }
 
     pub fn build(self, ctx: &PolicyContext) -> Result<Box<dyn Policy>> {
@@ -92,9 +125,20 @@ impl PolicyKind {
                 ))
             })
         };
+        let net = |n: &Option<Arc<QNet>>| {
+            n.clone().ok_or_else(|| {
+                Error::InvalidArgument(format!(
+                    "policy {} needs its Q-network (models/{}.json; safeturn train)",
+                    self.name(),
+                    self.model_name().unwrap_or_default()
+                ))
+            })
+        };
         Ok(match self {
             PolicyKind::RuleBased => Box::new(RuleBased),
             PolicyKind::SafeRuleBased => Box::new(SafeRuleBased::new(table()?)),
+            PolicyKind::SafeRl => Box::new(DecomposedQ::safe(net(&ctx.safe_rl)?, table()?)),
+            PolicyKind::Rl => Box::new(DecomposedQ::plain(net(&ctx.rl)?)),
         })
     }
 }

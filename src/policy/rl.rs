@@ -1,0 +1,122 @@
+//! The learned policies on the decomposed scene (paper §III-D, eq. 8–9): the belief's most
+//! likely scene is split into canonical scenes, one per (car or absent) × (pedestrian or
+//! absent), the one with both absent included; Q (from the network on the pair's 12-D
+//! features) and P_S (from the table) are fused with an element-wise min over the pairs.
+//!
+//! - safe RL: argmax of the fused Q over A_safe = {a : fused P_S(a) > λ}, the safest action
+//!   when A_safe is empty;
+//! - RL: argmax of the fused Q, no mask.
+
+use std::sync::Arc;
+
+use super::Policy;
+use crate::belief::Belief;
+use crate::checker::{SharedTable, safe_actions};
+use crate::map::Map;
+use crate::params::Params;
+use crate::rl::features::features;
+use crate::rl::model::QNet;
+use crate::scene::{Car, Pedestrian, Scene};
+
+/// The canonical (car or absent, pedestrian or absent) pairs of a scene.
+pub fn pairs(scene: &Scene) -> impl Iterator<Item = (Option<&Car>, Option<&Pedestrian>)> {
+    std::iter::once(None)
+        .chain(scene.cars.iter().map(Some))
+        .flat_map(move |c| {
+            std::iter::once(None)
+                .chain(scene.pedestrians.iter().map(Some))
+                .map(move |p| (c, p))
+        })
+}
+
+/// The decomposed Q: element-wise min of the network's Q over the pairs.
+pub fn fused_q(net: &QNet, map: &Map, scene: &Scene) -> [f32; 4] {
+    let mut q = [f32::INFINITY; 4];
+    for (c, p) in pairs(scene) {
+        let qp = net.q(&features(map, &scene.ego, c, p));
+        for a in 0..4 {
+            q[a] = q[a].min(qp[a]);
+        }
+    }
+    q
+}
+
+/// Fused Q and fused P_S in one pass over the pairs (the same pairs as `PsTable::ps_scene`).
+pub fn fused_q_ps(
+    net: &QNet,
+    table: &SharedTable,
+    map: &Map,
+    scene: &Scene,
+) -> ([f32; 4], [f64; 4]) {
+    let mut q = [f32::INFINITY; 4];
+    let mut ps = [1.0f64; 4];
+    for (c, p) in pairs(scene) {
+        let qp = net.q(&features(map, &scene.ego, c, p));
+        let pp = table.ps_pair(map, scene, c, p);
+        for a in 0..4 {
+            q[a] = q[a].min(qp[a]);
+            ps[a] = ps[a].min(pp[a]);
+        }
+    }
+    (q, ps)
+}
+
+/// argmax of `q` over the allowed actions (the slowest action among exact ties).
+pub fn masked_argmax(q: &[f32; 4], mask: &[bool; 4]) -> usize {
+    let mut best: Option<usize> = None;
+    for a in 0..4 {
+        if mask[a] && best.is_none_or(|b| q[a] > q[b]) {
+            best = Some(a);
+        }
+    }
+    best.unwrap_or(0)
+}
+
+/// Safe RL (with a table) or RL (without).
+pub struct DecomposedQ {
+    pub net: Arc<QNet>,
+    pub table: Option<SharedTable>,
+}
+
+impl DecomposedQ {
+    pub fn safe(net: Arc<QNet>, table: SharedTable) -> Self {
+        DecomposedQ {
+            net,
+            table: Some(table),
+        }
+    }
+
+    pub fn plain(net: Arc<QNet>) -> Self {
+        DecomposedQ { net, table: None }
+    }
+
+    /// The chosen action with the fused Q, the fused P_S (all 1 without a table) and A_safe.
+    pub fn decide(&self, map: &Map, scene: &Scene) -> (usize, [f32; 4], [f64; 4], [bool; 4]) {
+        match &self.table {
+            Some(t) => {
+                let (q, ps) = fused_q_ps(&self.net, t, map, scene);
+                let mask = safe_actions(&ps, t.meta.checker.threshold);
+                (masked_argmax(&q, &mask), q, ps, mask)
+            }
+            None => {
+                let q = fused_q(&self.net, map, scene);
+                let mask = [true; 4];
+                (masked_argmax(&q, &mask), q, [1.0; 4], mask)
+            }
+        }
+    }
+}
+
+impl Policy for DecomposedQ {
+    fn name(&self) -> &'static str {
+        if self.table.is_some() {
+            "safe-rl"
+        } else {
+            "rl"
+        }
+    }
+
+    fn act(&mut self, map: &Map, _params: &Params, belief: &Belief) -> usize {
+        self.decide(map, belief.most_likely()).0
+    }
+}

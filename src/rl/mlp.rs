@@ -1,0 +1,244 @@
+//! A hand-written multilayer perceptron on flat slices: ReLU hidden layers, a linear output
+//! layer, forward for batch 1 and batch N, backward, Adam. Generic over the float type so that
+//! the gradient test can run the same code in f64 (`Mlp<f64>`); the Q-network uses `Mlp<f32>`.
+//!
+//! Parameter layout (one flat vector): for each layer, W (out × in, row-major) then b (out).
+
+use num_traits::Float;
+
+/// The paper's Q-network shape: 12 inputs, four hidden layers of 32 ReLU units, 4 outputs.
+pub const Q_LAYERS: [usize; 6] = [12, 32, 32, 32, 32, 4];
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp<T> {
+    /// Layer widths, input first.
+    pub sizes: Vec<usize>,
+    pub params: Vec<T>,
+}
+
+/// Activations of a batched forward pass, kept for the backward pass.
+#[derive(Debug, Clone, Default)]
+pub struct Tape<T> {
+    /// acts[0] = input (n × sizes[0]); acts[l] = output of layer l (after ReLU for hidden
+    /// layers, linear for the last).
+    pub acts: Vec<Vec<T>>,
+    pub n: usize,
+}
+
+/// Scratch buffers of the backward pass.
+#[derive(Debug, Clone, Default)]
+pub struct BackScratch<T> {
+    delta: Vec<T>,
+    prev: Vec<T>,
+}
+
+impl<T: Float> Mlp<T> {
+    pub fn n_params(sizes: &[usize]) -> usize {
+        sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+    }
+
+    /// He-uniform initialisation of the weights, zero biases, from a uniform(0,1) source.
+    pub fn init(sizes: &[usize], mut uniform: impl FnMut() -> f64) -> Self {
+        let mut params = Vec::with_capacity(Self::n_params(sizes));
+        for w in sizes.windows(2) {
+            let (fan_in, fan_out) = (w[0], w[1]);
+            let bound = (6.0 / fan_in as f64).sqrt();
+            for _ in 0..fan_in * fan_out {
+                params.push(T::from((2.0 * uniform() - 1.0) * bound).unwrap());
+            }
+            params.extend(std::iter::repeat_n(T::zero(), fan_out));
+        }
+        Mlp {
+            sizes: sizes.to_vec(),
+            params,
+        }
+    }
+
+    pub fn n_in(&self) -> usize {
+        self.sizes[0]
+    }
+
+    pub fn n_out(&self) -> usize {
+        *self.sizes.last().unwrap()
+    }
+
+    /// Offsets of (W, b) for each layer.
+    fn layer(&self, l: usize) -> (usize, usize) {
+        let mut off = 0;
+        for w in self.sizes.windows(2).take(l) {
+            off += w[0] * w[1] + w[1];
+        }
+        (off, off + self.sizes[l] * self.sizes[l + 1])
+    }
+
+    /// Forward pass for one input, with two caller-owned buffers of at least the widest layer.
+    pub fn forward1(&self, x: &[T], out: &mut [T]) {
+        let widest = *self.sizes.iter().max().unwrap();
+        let mut a = [T::zero(); 64];
+        let mut b = [T::zero(); 64];
+        debug_assert!(widest <= 64);
+        a[..x.len()].copy_from_slice(x);
+        let layers = self.sizes.len() - 1;
+        let mut off = 0;
+        for l in 0..layers {
+            let (ni, no) = (self.sizes[l], self.sizes[l + 1]);
+            let w = &self.params[off..off + ni * no];
+            let bias = &self.params[off + ni * no..off + ni * no + no];
+            off += ni * no + no;
+            let input = &a[..ni];
+            for (j, o) in b[..no].iter_mut().enumerate() {
+                let row = &w[j * ni..(j + 1) * ni];
+                let mut s = bias[j];
+                for (wi, xi) in row.iter().zip(input) {
+                    s = s + *wi * *xi;
+                }
+                *o = if l + 1 < layers { s.max(T::zero()) } else { s };
+            }
+            std::mem::swap(&mut a, &mut b);
+        }
+        out[..self.n_out()].copy_from_slice(&a[..self.n_out()]);
+    }
+
+    /// Batched forward pass of `n` inputs (row-major, n × n_in), recording the activations.
+    pub fn forward(&self, x: &[T], n: usize, tape: &mut Tape<T>) {
+        let layers = self.sizes.len() - 1;
+        tape.n = n;
+        tape.acts.resize(layers + 1, Vec::new());
+        tape.acts[0].clear();
+        tape.acts[0].extend_from_slice(&x[..n * self.n_in()]);
+        for l in 0..layers {
+            let (ni, no) = (self.sizes[l], self.sizes[l + 1]);
+            let (wo, bo) = self.layer(l);
+            let w = &self.params[wo..bo];
+            let bias = &self.params[bo..bo + no];
+            let (lo, hi) = tape.acts.split_at_mut(l + 1);
+            let input = &lo[l];
+            let out = &mut hi[0];
+            out.clear();
+            out.resize(n * no, T::zero());
+            for r in 0..n {
+                let xin = &input[r * ni..(r + 1) * ni];
+                let orow = &mut out[r * no..(r + 1) * no];
+                for (j, o) in orow.iter_mut().enumerate() {
+                    let row = &w[j * ni..(j + 1) * ni];
+                    let mut s = bias[j];
+                    for (wi, xi) in row.iter().zip(xin) {
+                        s = s + *wi * *xi;
+                    }
+                    *o = if l + 1 < layers { s.max(T::zero()) } else { s };
+                }
+            }
+        }
+    }
+
+    /// Backward pass: given dL/d(output) (n × n_out) for the inputs of the last `forward`,
+    /// accumulates dL/dθ into `grad` (same layout as `params`; the caller zeroes it).
+    pub fn backward(&self, tape: &Tape<T>, dout: &[T], grad: &mut [T], sc: &mut BackScratch<T>) {
+        let layers = self.sizes.len() - 1;
+        let n = tape.n;
+        sc.delta.clear();
+        sc.delta.extend_from_slice(&dout[..n * self.n_out()]);
+        for l in (0..layers).rev() {
+            let (ni, no) = (self.sizes[l], self.sizes[l + 1]);
+            let (wo, bo) = self.layer(l);
+            let input = &tape.acts[l];
+            // Hidden layers: delta already holds dL/d(post-ReLU); mask by the ReLU derivative.
+            if l + 1 < layers {
+                let out = &tape.acts[l + 1];
+                for (d, o) in sc.delta.iter_mut().zip(out) {
+                    if *o <= T::zero() {
+                        *d = T::zero();
+                    }
+                }
+            }
+            {
+                let (gw, gb) = grad[wo..bo + no].split_at_mut(bo - wo);
+                for r in 0..n {
+                    let d = &sc.delta[r * no..(r + 1) * no];
+                    let xin = &input[r * ni..(r + 1) * ni];
+                    for (j, dj) in d.iter().enumerate() {
+                        if *dj == T::zero() {
+                            continue;
+                        }
+                        gb[j] = gb[j] + *dj;
+                        let grow = &mut gw[j * ni..(j + 1) * ni];
+                        for (g, xi) in grow.iter_mut().zip(xin) {
+                            *g = *g + *dj * *xi;
+                        }
+                    }
+                }
+            }
+            if l > 0 {
+                let w = &self.params[wo..bo];
+                sc.prev.clear();
+                sc.prev.resize(n * ni, T::zero());
+                for r in 0..n {
+                    let d = &sc.delta[r * no..(r + 1) * no];
+                    let p = &mut sc.prev[r * ni..(r + 1) * ni];
+                    for (j, dj) in d.iter().enumerate() {
+                        if *dj == T::zero() {
+                            continue;
+                        }
+                        let row = &w[j * ni..(j + 1) * ni];
+                        for (pi, wi) in p.iter_mut().zip(row) {
+                            *pi = *pi + *dj * *wi;
+                        }
+                    }
+                }
+                std::mem::swap(&mut sc.delta, &mut sc.prev);
+            }
+        }
+    }
+}
+
+/// Adam (Kingma & Ba) on a flat parameter vector.
+#[derive(Debug, Clone)]
+pub struct Adam {
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    m: Vec<f32>,
+    v: Vec<f32>,
+    t: i32,
+}
+
+impl Adam {
+    pub fn new(n: usize, lr: f32) -> Self {
+        Adam {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+        }
+    }
+
+    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
+        self.t += 1;
+        let b1t = 1.0 - self.beta1.powi(self.t);
+        let b2t = 1.0 - self.beta2.powi(self.t);
+        let step = self.lr * b2t.sqrt() / b1t;
+        for ((p, g), (m, v)) in params
+            .iter_mut()
+            .zip(grad)
+            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
+        {
+            *m = self.beta1 * *m + (1.0 - self.beta1) * g;
+            *v = self.beta2 * *v + (1.0 - self.beta2) * g * g;
+            *p -= step * *m / (v.sqrt() + self.eps);
+        }
+    }
+}
+
+impl Mlp<f32> {
+    /// An f64 copy (for the gradient test).
+    pub fn to_f64(&self) -> Mlp<f64> {
+        Mlp {
+            sizes: self.sizes.clone(),
+            params: self.params.iter().map(|&p| f64::from(p)).collect(),
+        }
+    }
+}
