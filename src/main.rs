@@ -190,6 +190,9 @@ enum Command {
         /// Birth probability of a car and of a pedestrian per 0.1 s step.
         #[arg(long, default_value_t = 0.1)]
         birth: f64,
+        /// Reward of a collision (the goal gives +1).
+        #[arg(long, default_value_t = -1.0, allow_hyphen_values = true)]
+        collision_reward: f32,
         /// Evaluations during training (evenly spaced, the last at the end).
         #[arg(long, default_value_t = 20)]
         evals: u64,
@@ -470,6 +473,7 @@ fn run(cli: Cli) -> Result<()> {
             eps_fraction,
             prioritized,
             birth,
+            collision_reward,
             evals,
             eval_episodes,
             threads,
@@ -487,6 +491,7 @@ fn run(cli: Cli) -> Result<()> {
             cfg.eps_fraction = eps_fraction;
             cfg.prioritized = prioritized.then(Default::default);
             cfg.birth = birth;
+            cfg.collision_reward = collision_reward;
             cfg.eval_every = (steps / evals.max(1)).max(1);
             cfg.eval_episodes = eval_episodes.max(1);
             cfg.validate()?;

@@ -61,7 +61,8 @@ pub struct TrainConfig {
     pub prioritized: Option<PerParams>,
     /// Birth probability of a car and of a pedestrian per 0.1 s step.
     pub birth: f64,
-    /// Reward at the goal, and at a collision (plain RL: −1; masked: 0).
+    /// Reward at the goal, and at a collision (−1 for both agents by default: the original's
+    /// masked training also had it; the mask prevents most, not all, collisions).
     pub goal_reward: f32,
     pub collision_reward: f32,
     /// Evaluate every this many decisions (and at the end).
@@ -89,7 +90,7 @@ impl TrainConfig {
             prioritized: None,
             birth: 0.1,
             goal_reward: 1.0,
-            collision_reward: if masked { 0.0 } else { -1.0 },
+            collision_reward: -1.0,
             eval_every: (steps / 20).max(1),
             eval_episodes: 200,
         }

@@ -2,7 +2,10 @@
 //! layer, forward for batch 1 and batch N, backward, Adam. Generic over the float type so that
 //! the gradient test can run the same code in f64 (`Mlp<f64>`); the Q-network uses `Mlp<f32>`.
 //!
-//! Parameter layout (one flat vector): for each layer, W (out × in, row-major) then b (out).
+//! Parameter layout (one flat vector): for each layer, W (in × out, row-major: the weights from
+//! input i to every output are contiguous) then b (out). With this layout the forward pass and
+//! the weight gradient are axpy loops over the outputs, which the compiler vectorizes, and
+//! inputs that are zero (ReLU) are skipped.
 
 use num_traits::Float;
 
@@ -71,12 +74,21 @@ impl<T: Float> Mlp<T> {
         (off, off + self.sizes[l] * self.sizes[l + 1])
     }
 
-    /// Forward pass for one input, with two caller-owned buffers of at least the widest layer.
+    /// Forward pass for one input, on the stack (layers up to 64 wide; wider nets take the
+    /// batched path).
     pub fn forward1(&self, x: &[T], out: &mut [T]) {
         let widest = *self.sizes.iter().max().unwrap();
+        if widest > 64 {
+            let mut t = Tape {
+                acts: Vec::new(),
+                n: 0,
+            };
+            self.forward(x, 1, &mut t);
+            out[..self.n_out()].copy_from_slice(t.acts.last().unwrap());
+            return;
+        }
         let mut a = [T::zero(); 64];
         let mut b = [T::zero(); 64];
-        debug_assert!(widest <= 64);
         a[..x.len()].copy_from_slice(x);
         let layers = self.sizes.len() - 1;
         let mut off = 0;
@@ -85,14 +97,18 @@ impl<T: Float> Mlp<T> {
             let w = &self.params[off..off + ni * no];
             let bias = &self.params[off + ni * no..off + ni * no + no];
             off += ni * no + no;
-            let input = &a[..ni];
-            for (j, o) in b[..no].iter_mut().enumerate() {
-                let row = &w[j * ni..(j + 1) * ni];
-                let mut s = bias[j];
-                for (wi, xi) in row.iter().zip(input) {
-                    s = s + *wi * *xi;
+            let o = &mut b[..no];
+            o.copy_from_slice(bias);
+            for (i, xi) in a[..ni].iter().enumerate() {
+                if *xi == T::zero() {
+                    continue;
                 }
-                *o = if l + 1 < layers { s.max(T::zero()) } else { s };
+                for (oj, wj) in o.iter_mut().zip(&w[i * no..(i + 1) * no]) {
+                    *oj = *oj + *xi * *wj;
+                }
+            }
+            if l + 1 < layers {
+                o.iter_mut().for_each(|v| *v = v.max(T::zero()));
             }
             std::mem::swap(&mut a, &mut b);
         }
@@ -118,14 +134,18 @@ impl<T: Float> Mlp<T> {
             out.resize(n * no, T::zero());
             for r in 0..n {
                 let xin = &input[r * ni..(r + 1) * ni];
-                let orow = &mut out[r * no..(r + 1) * no];
-                for (j, o) in orow.iter_mut().enumerate() {
-                    let row = &w[j * ni..(j + 1) * ni];
-                    let mut s = bias[j];
-                    for (wi, xi) in row.iter().zip(xin) {
-                        s = s + *wi * *xi;
+                let o = &mut out[r * no..(r + 1) * no];
+                o.copy_from_slice(bias);
+                for (i, xi) in xin.iter().enumerate() {
+                    if *xi == T::zero() {
+                        continue;
                     }
-                    *o = if l + 1 < layers { s.max(T::zero()) } else { s };
+                    for (oj, wj) in o.iter_mut().zip(&w[i * no..(i + 1) * no]) {
+                        *oj = *oj + *xi * *wj;
+                    }
+                }
+                if l + 1 < layers {
+                    o.iter_mut().for_each(|v| *v = v.max(T::zero()));
                 }
             }
         }
@@ -156,14 +176,15 @@ impl<T: Float> Mlp<T> {
                 for r in 0..n {
                     let d = &sc.delta[r * no..(r + 1) * no];
                     let xin = &input[r * ni..(r + 1) * ni];
-                    for (j, dj) in d.iter().enumerate() {
-                        if *dj == T::zero() {
+                    for (g, dj) in gb.iter_mut().zip(d) {
+                        *g = *g + *dj;
+                    }
+                    for (i, xi) in xin.iter().enumerate() {
+                        if *xi == T::zero() {
                             continue;
                         }
-                        gb[j] = gb[j] + *dj;
-                        let grow = &mut gw[j * ni..(j + 1) * ni];
-                        for (g, xi) in grow.iter_mut().zip(xin) {
-                            *g = *g + *dj * *xi;
+                        for (g, dj) in gw[i * no..(i + 1) * no].iter_mut().zip(d) {
+                            *g = *g + *xi * *dj;
                         }
                     }
                 }
@@ -175,20 +196,31 @@ impl<T: Float> Mlp<T> {
                 for r in 0..n {
                     let d = &sc.delta[r * no..(r + 1) * no];
                     let p = &mut sc.prev[r * ni..(r + 1) * ni];
-                    for (j, dj) in d.iter().enumerate() {
-                        if *dj == T::zero() {
-                            continue;
-                        }
-                        let row = &w[j * ni..(j + 1) * ni];
-                        for (pi, wi) in p.iter_mut().zip(row) {
-                            *pi = *pi + *dj * *wi;
-                        }
+                    for (i, pi) in p.iter_mut().enumerate() {
+                        *pi = dot(&w[i * no..(i + 1) * no], d);
                     }
                 }
                 std::mem::swap(&mut sc.delta, &mut sc.prev);
             }
         }
     }
+}
+
+/// Dot product with eight independent partial sums (so that it vectorizes).
+fn dot<T: Float>(a: &[T], b: &[T]) -> T {
+    let mut acc = [T::zero(); 8];
+    let mut ca = a.chunks_exact(8);
+    let mut cb = b.chunks_exact(8);
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        for k in 0..8 {
+            acc[k] = acc[k] + x[k] * y[k];
+        }
+    }
+    let mut s = T::zero();
+    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
+        s = s + *x * *y;
+    }
+    acc.iter().fold(s, |s, v| s + *v)
 }
 
 /// Adam (Kingma & Ba) on a flat parameter vector.
