@@ -872,12 +872,13 @@ fn bench_decision(
     if calls == 0 {
         return Err(Error::InvalidArgument("--calls must be at least 1".into()));
     }
+    bench_network(calls.max(1000));
     println!(
         "decision time per policy call (decomposition, P_S lookups, Q evaluations), 1 thread, {calls} calls each"
     );
     println!(
         "{:<16} {:>5} {:>5} {:>6} {:>12} {:>12} {:>10}",
-        "policy", "cars", "peds", "pairs", "mean µs", "median µs", "max µs"
+        "policy", "cars", "peds", "pairs", "mean µs", "median µs", "p99 µs"
     );
     for &pk in policies {
         let mut pol = pk.build(ctx)?;
@@ -902,11 +903,52 @@ fn bench_decision(
                 pairs,
                 mean,
                 times[times.len() / 2],
-                times[times.len() - 1]
+                times[(times.len() * 99 / 100).min(times.len() - 1)]
             );
         }
     }
     Ok(())
+}
+
+/// The hand-written network's own costs: one batch-1 forward pass, and one double-DQN
+/// training step on a batch of 32 (three batched forwards, backward, Adam).
+fn bench_network(calls: u64) {
+    use rand::{RngExt, SeedableRng};
+    use safeturn::rl::mlp::{Mlp, Q_LAYERS};
+    use safeturn::rl::replay::Transition;
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mlp = Mlp::<f32>::init(&Q_LAYERS, || r.random::<f64>());
+    let x: Vec<[f32; 12]> = (0..64)
+        .map(|_| std::array::from_fn(|_| 2.0 * r.random::<f32>() - 1.0))
+        .collect();
+    let mut out = [0f32; 4];
+    let t = Instant::now();
+    for i in 0..calls * 10 {
+        mlp.forward1(std::hint::black_box(&x[i as usize % 64]), &mut out);
+        std::hint::black_box(&out);
+    }
+    let fwd = t.elapsed().as_secs_f64() * 1e6 / (calls * 10) as f64;
+    let data: Vec<Transition> = (0..64)
+        .map(|i| Transition {
+            s: x[i],
+            a: (i % 4) as u8,
+            r: 0.0,
+            s2: x[(i + 1) % 64],
+            done: i % 9 == 0,
+            mask2: [true; 4],
+        })
+        .collect();
+    let mut learner = dqn::Learner::new(mlp, 1e-4, 0.95);
+    let w = vec![1.0f32; 32];
+    let t = Instant::now();
+    for k in 0..calls {
+        let batch: Vec<&Transition> = (0..32).map(|i| &data[(i + k as usize) % 64]).collect();
+        std::hint::black_box(learner.train_batch(&batch, &w));
+    }
+    let step = t.elapsed().as_secs_f64() * 1e6 / calls as f64;
+    println!(
+        "Q-network 12-32-32-32-32-4 (hand-written, f32): forward batch 1 {fwd:.2} µs; double-DQN train step, batch 32 {step:.1} µs"
+    );
 }
 
 fn print_check_stats(s: &checker::SolveStats) {

@@ -105,7 +105,9 @@ fn panel(
 }
 
 fn fmt_num(x: f64) -> String {
-    if x >= 1e6 {
+    if x == 0.0 {
+        "0".into()
+    } else if x >= 1e6 {
         format!("{:.1}M", x / 1e6)
     } else if x >= 1e3 {
         format!("{:.0}k", x / 1e3)
