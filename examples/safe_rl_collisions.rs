@@ -26,8 +26,14 @@ fn main() -> safeturn::Result<()> {
     let map = Arc::new(Map::load_default()?);
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let table = Arc::new(
-        PsTable::load_or_build(&root.join("cache"), &map, &params, &CheckerParams::default(), true)?
-            .0,
+        PsTable::load_or_build(
+            &root.join("cache"),
+            &map,
+            &params,
+            &CheckerParams::default(),
+            true,
+        )?
+        .0,
     );
     let net = Arc::new(QNet::load(
         &root.join("models/safe-rl.json"),
@@ -65,7 +71,10 @@ fn main() -> safeturn::Result<()> {
                 .iter()
                 .map(|p| {
                     p.on.map_or("off".into(), |o| {
-                        format!("{}@{:.1} d{:+} v{:.1}", map.crossings[o.crossing].id, o.s, o.dir, p.speed)
+                        format!(
+                            "{}@{:.1} d{:+} v{:.1}",
+                            map.crossings[o.crossing].id, o.s, o.dir, p.speed
+                        )
                     })
                 })
                 .collect();
@@ -80,7 +89,17 @@ fn main() -> safeturn::Result<()> {
             if printed < shown {
                 printed += 1;
                 println!("episode {ep}: collision at step {steps}");
-                for l in log.iter().rev().take(std::env::var("SHOW_STEPS").ok().and_then(|v| v.parse().ok()).unwrap_or(12)).rev() {
+                for l in log
+                    .iter()
+                    .rev()
+                    .take(
+                        std::env::var("SHOW_STEPS")
+                            .ok()
+                            .and_then(|v| v.parse().ok())
+                            .unwrap_or(12),
+                    )
+                    .rev()
+                {
                     println!("{l}");
                 }
                 let s = w.scene();
@@ -88,6 +107,9 @@ fn main() -> safeturn::Result<()> {
             }
         }
     }
-    println!("{collisions} collisions in {episodes} episodes of scenario {}", sc.name);
+    println!(
+        "{collisions} collisions in {episodes} episodes of scenario {}",
+        sc.name
+    );
     Ok(())
 }

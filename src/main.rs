@@ -207,6 +207,15 @@ enum Command {
         #[command(flatten)]
         table: TableArgs,
     },
+    /// Redraw a learning curve (NAME.curve.csv) as SVG.
+    Plot {
+        #[arg(long)]
+        curve: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "learning curve")]
+        title: String,
+    },
     /// Build (or load from the cache) the model checker's P_S table and print its figures.
     Check {
         /// Rebuild even if a cached table exists.
@@ -507,6 +516,23 @@ fn run(cli: Cli) -> Result<()> {
                 .map_err(|e| Error::Other(format!("thread pool: {e}")))?;
             train_command(&map, &params, ps, &cfg, &out, &table, &pool)
         }
+        Command::Plot { curve, out, title } => {
+            let c = safeturn::rl::plot::read_csv(&curve)?;
+            if c.is_empty() {
+                return Err(Error::InvalidArgument(format!(
+                    "{} has no rows",
+                    curve.display()
+                )));
+            }
+            std::fs::write(&out, safeturn::rl::plot::svg(&c, &title)).map_err(|e| {
+                Error::Write {
+                    path: out.clone(),
+                    source: e,
+                }
+            })?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
         Command::Check { force, map, table } => {
             let map = map.load(&params)?;
             let checker = table.checker()?;
@@ -737,7 +763,7 @@ fn train_command(
     pb.set_prefix(if cfg.masked { "safe-rl" } else { "rl" });
     let res = pool.install(|| {
         dqn::train(map, params, table, cfg, |step, point| {
-            if step % 1000 == 0 {
+            if step.is_multiple_of(1000) {
                 pb.set_position(step);
             }
             if let Some(p) = point {

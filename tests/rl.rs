@@ -89,7 +89,7 @@ fn gradients_match_finite_differences_in_f64() {
     let h = 1e-4;
     let mut worst: f64 = 0.0;
     let mut worst_i = 0;
-    for i in 0..net.params.len() {
+    for (i, &g) in grad.iter().enumerate() {
         let mut m = net.clone();
         m.params[i] += h;
         let lp = loss(&m);
@@ -97,7 +97,7 @@ fn gradients_match_finite_differences_in_f64() {
         let lm = loss(&m);
         let fd = (lp - lm) / (2.0 * h);
         // Relative to max(|fd| + |analytic|, 1e-4): gradients near zero are compared absolutely.
-        let rel = (fd - grad[i]).abs() / (fd.abs() + grad[i].abs()).max(1e-4);
+        let rel = (fd - g).abs() / (fd.abs() + g.abs()).max(1e-4);
         if rel > worst {
             (worst, worst_i) = (rel, i);
         }

@@ -113,7 +113,7 @@ impl TrainConfig {
         if self.action_repeat == 0 || self.train_freq == 0 || self.target_update == 0 {
             return bad("--action-repeat, --train-freq and --target-update must be at least 1");
         }
-        if !(self.lr > 0.0 && self.lr.is_finite()) || !(0.0..=1.0).contains(&self.gamma) {
+        if !(self.lr > 0.0 && self.lr.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
             return bad("--lr must be positive and --gamma in [0, 1]");
         }
         if !(0.0..=1.0).contains(&self.birth) {
@@ -233,6 +233,7 @@ impl CanonicalEnv {
 
 /// Greedy evaluation of a network as the safe-RL (masked) or RL policy on the canonical
 /// scenario.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_net(
     map: &Arc<Map>,
     params: &Params,
@@ -450,7 +451,10 @@ pub fn train(
             (x, mask) = (x2, mask2);
         }
 
-        if step > cfg.train_start && step % cfg.train_freq == 0 && replay.len() >= cfg.batch {
+        if step > cfg.train_start
+            && step.is_multiple_of(cfg.train_freq)
+            && replay.len() >= cfg.batch
+        {
             replay.sample(cfg.batch, &mut rng, &mut idx, &mut w);
             let batch: Vec<&Transition> = idx.iter().map(|&i| replay.get(i)).collect();
             let l = learner.train_batch(&batch, &w);
@@ -461,13 +465,13 @@ pub fn train(
             loss_sum += f64::from(l);
             loss_n += 1;
             grad_steps += 1;
-            if grad_steps % cfg.target_update == 0 {
+            if grad_steps.is_multiple_of(cfg.target_update) {
                 learner.sync_target();
             }
         }
 
         let mut point = None;
-        if step % cfg.eval_every == 0 || step == cfg.steps {
+        if step.is_multiple_of(cfg.eval_every) || step == cfg.steps {
             let net = mk(&learner.online);
             let rec = evaluate_net(
                 map,

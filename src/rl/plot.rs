@@ -31,6 +31,7 @@ struct Series<'a> {
 }
 
 /// One panel: series against the training step, y from 0 to `ymax`.
+#[allow(clippy::too_many_arguments)]
 fn panel(
     out: &mut String,
     x0: f64,
