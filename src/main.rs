@@ -149,9 +149,10 @@ enum Command {
     /// of the P_S table, reward 1 at the goal) or plain (reward -1 collision, +1 goal). Writes
     /// NAME.json (the best network by evaluation), NAME.last.json, NAME.curve.csv,
     /// NAME.curve.svg and NAME.train.json (settings, wall time, figures).
+    #[command(group = clap::ArgGroup::new("mode").required(true).args(["masked", "plain"]))]
     Train {
         /// Masked (safe-RL) training.
-        #[arg(long, conflicts_with = "plain", required_unless_present = "plain")]
+        #[arg(long)]
         masked: bool,
         /// Plain RL training, no mask.
         #[arg(long)]

@@ -179,3 +179,72 @@ fn map_command_describes_the_network() {
         "{stdout}"
     );
 }
+
+#[test]
+fn train_writes_a_model_that_eval_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rl");
+    let (ok, stdout, stderr) = safeturn(&[
+        "train",
+        "--plain",
+        "--steps",
+        "400",
+        "--evals",
+        "1",
+        "--eval-episodes",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("trained 400 decisions"), "{stdout}");
+    for ext in ["json", "last.json", "curve.csv", "curve.svg", "train.json"] {
+        assert!(dir.path().join(format!("rl.{ext}")).exists(), "rl.{ext}");
+    }
+    let (ok, stdout, stderr) = safeturn(&[
+        "eval",
+        "--policy",
+        "rl",
+        "--scenario",
+        "d",
+        "--episodes",
+        "10",
+        "--models",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains(" rl "), "{stdout}");
+    // The mode is required, and exclusive.
+    let (ok, _, stderr) = safeturn(&["train", "--steps", "10", "--out", out.to_str().unwrap()]);
+    assert!(
+        !ok && stderr.contains("--masked") && stderr.contains("--plain"),
+        "{stderr}"
+    );
+    let (ok, _, _) = safeturn(&[
+        "train",
+        "--masked",
+        "--plain",
+        "--steps",
+        "10",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    // A missing or corrupt model is a clear error, not a panic.
+    std::fs::write(dir.path().join("rl.json"), b"{}").unwrap();
+    let (ok, _, stderr) = safeturn(&[
+        "eval",
+        "--policy",
+        "rl",
+        "--scenario",
+        "d",
+        "--episodes",
+        "2",
+        "--models",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && stderr.contains("Q-network") && stderr.contains("malformed"),
+        "{stderr}"
+    );
+}
