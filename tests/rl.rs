@@ -165,7 +165,24 @@ fn tiny_training_runs_is_deterministic_and_learns() {
     cfg.eval_episodes = 20;
     cfg.lr = 1e-3;
     let a = train(&map, &params, None, &cfg, |_, _| {}).unwrap();
-    let b = train(&map, &params, None, &cfg, |_, _| {}).unwrap();
+    // The same run with a one-thread pool for the periodic evaluation: identical weights, curve
+    // and kept model.
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let b = one.install(|| train(&map, &params, None, &cfg, |_, _| {}).unwrap());
+    assert_eq!(a.best.mlp.params, b.best.mlp.params);
+    assert_eq!(
+        a.curve
+            .iter()
+            .map(|p| (p.eval_goal, p.loss))
+            .collect::<Vec<_>>(),
+        b.curve
+            .iter()
+            .map(|p| (p.eval_goal, p.loss))
+            .collect::<Vec<_>>()
+    );
     assert_eq!(
         a.last.mlp.params, b.last.mlp.params,
         "same seed, same weights"
