@@ -32,8 +32,15 @@ impl ExplicitMdp {
     /// number of sweeps.
     pub fn reach_avoid(&self, eps: f64, max_sweeps: usize) -> (Vec<f64>, usize) {
         let n = self.n_states();
-        let mut v: Vec<f64> =
-            (0..n).map(|s| if self.goal[s] && !self.collision[s] { 1.0 } else { 0.0 }).collect();
+        let mut v: Vec<f64> = (0..n)
+            .map(|s| {
+                if self.goal[s] && !self.collision[s] {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
         for sweep in 1..=max_sweeps {
             let mut delta = 0.0f64;
             for s in (0..n).rev() {
@@ -57,10 +64,14 @@ impl ExplicitMdp {
     /// Writes Storm's explicit format: `model.tra` (first line `mdp`, then `src choice dst prob`
     /// with ascending destinations) and `model.lab` (labels init, goal, collision).
     pub fn write_storm(&self, dir: &Path, initial: &[usize]) -> Result<()> {
-        let werr = |p: &Path, e| Error::Write { path: p.to_path_buf(), source: e };
+        let werr = |p: &Path, e| Error::Write {
+            path: p.to_path_buf(),
+            source: e,
+        };
         std::fs::create_dir_all(dir).map_err(|e| werr(dir, e))?;
         let tra = dir.join("model.tra");
-        let mut f = std::io::BufWriter::new(std::fs::File::create(&tra).map_err(|e| werr(&tra, e))?);
+        let mut f =
+            std::io::BufWriter::new(std::fs::File::create(&tra).map_err(|e| werr(&tra, e))?);
         writeln!(f, "mdp").map_err(|e| werr(&tra, e))?;
         for (s, acts) in self.choices.iter().enumerate() {
             for (a, succ) in acts.iter().enumerate() {
@@ -71,7 +82,8 @@ impl ExplicitMdp {
         }
         f.flush().map_err(|e| werr(&tra, e))?;
         let lab = dir.join("model.lab");
-        let mut f = std::io::BufWriter::new(std::fs::File::create(&lab).map_err(|e| werr(&lab, e))?);
+        let mut f =
+            std::io::BufWriter::new(std::fs::File::create(&lab).map_err(|e| werr(&lab, e))?);
         writeln!(f, "#DECLARATION\ninit goal collision\n#END").map_err(|e| werr(&lab, e))?;
         for s in 0..self.n_states() {
             let mut labels = Vec::new();
@@ -100,7 +112,11 @@ pub fn export_reachable(model: &Model, initial: &[usize]) -> (ExplicitMdp, Vec<u
     let mut index: HashMap<usize, usize> = HashMap::new();
     let mut mdp = ExplicitMdp::default();
     let mut queue: Vec<usize> = Vec::new();
-    let id_of = |st: usize, index: &mut HashMap<usize, usize>, mdp: &mut ExplicitMdp, queue: &mut Vec<usize>| -> usize {
+    let id_of = |st: usize,
+                 index: &mut HashMap<usize, usize>,
+                 mdp: &mut ExplicitMdp,
+                 queue: &mut Vec<usize>|
+     -> usize {
         *index.entry(st).or_insert_with(|| {
             let (e, c, p) = g.split(st);
             mdp.choices.push(Vec::new());
@@ -111,7 +127,10 @@ pub fn export_reachable(model: &Model, initial: &[usize]) -> (ExplicitMdp, Vec<u
             mdp.choices.len() - 1
         })
     };
-    let init: Vec<usize> = initial.iter().map(|&st| id_of(st, &mut index, &mut mdp, &mut queue)).collect();
+    let init: Vec<usize> = initial
+        .iter()
+        .map(|&st| id_of(st, &mut index, &mut mdp, &mut queue))
+        .collect();
     let mut sc = Scratch::default();
     let mut head = 0;
     while head < queue.len() {
@@ -151,7 +170,11 @@ pub fn export_reachable(model: &Model, initial: &[usize]) -> (ExplicitMdp, Vec<u
 mod tests {
     use super::*;
 
-    fn mdp(choices: Vec<Vec<Vec<(usize, f64)>>>, goal: &[usize], collision: &[usize]) -> ExplicitMdp {
+    fn mdp(
+        choices: Vec<Vec<Vec<(usize, f64)>>>,
+        goal: &[usize],
+        collision: &[usize],
+    ) -> ExplicitMdp {
         let n = choices.len();
         ExplicitMdp {
             goal: (0..n).map(|s| goal.contains(&s)).collect(),

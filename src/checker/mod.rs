@@ -70,7 +70,7 @@ pub fn solve(model: &Model, progress: &indicatif::ProgressBar) -> (Vec<f64>, usi
                             Some(t) => t,
                             None => model.backup(st, vr, sc),
                         };
-                        r = r.max(f64::from((best - vr[st]).abs()));
+                        r = r.max((best - vr[st]).abs());
                         *o = best;
                     }
                     r

@@ -293,7 +293,7 @@ impl Model {
     /// Q(s, a) = Σ T(s'|s, a) V(s') for the four actions, with terminal states fixed.
     pub fn q_values(&self, st: usize, v: &[f64], sc: &mut Scratch) -> [f64; 4] {
         match self.terminal_value(st) {
-            Some(t) => [f64::from(t); 4],
+            Some(t) => [t; 4],
             None => {
                 let (r, p_self) = self.q_parts(st, v, sc);
                 std::array::from_fn(|a| r[a] + p_self[a] * v[st])

@@ -71,7 +71,10 @@ pub fn validate(
     let g = &table.grid;
     let checker = table.meta.checker;
     let scenario = canonical_scenario(params, &checker);
-    let world_params = Params { max_steps, ..*params };
+    let world_params = Params {
+        max_steps,
+        ..*params
+    };
     let mut pick = rng(seed, Stream::Policy);
     let mut states = Vec::with_capacity(n_states);
     while states.len() < n_states {
@@ -91,7 +94,10 @@ pub fn validate(
             let mut world = MirrorWorld::new(map.clone(), world_params, scenario.clone());
             let mut successes = 0;
             for k in 0..episodes {
-                world.reset_to(splitmix64(seed ^ (st as u64) << 8 ^ u64::from(k)), scene.clone())?;
+                world.reset_to(
+                    splitmix64(seed ^ (st as u64) << 8 ^ u64::from(k)),
+                    scene.clone(),
+                )?;
                 while !world.outcome().is_terminal() {
                     let s = world.scene();
                     let ps = table.ps_pair(map, s, s.cars.first(), s.pedestrians.first());
@@ -99,7 +105,12 @@ pub fn validate(
                 }
                 successes += u32::from(world.outcome() == Outcome::Goal);
             }
-            Ok(Sample { state: st, predicted, successes, episodes })
+            Ok(Sample {
+                state: st,
+                predicted,
+                successes,
+                episodes,
+            })
         })
         .collect()
 }
@@ -111,19 +122,30 @@ pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
         .map(|w| {
             let inside: Vec<&Sample> = samples
                 .iter()
-                .filter(|s| s.predicted >= w[0] && (s.predicted < w[1] || (w[1] >= 1.0 && s.predicted <= 1.0)))
+                .filter(|s| {
+                    s.predicted >= w[0]
+                        && (s.predicted < w[1] || (w[1] >= 1.0 && s.predicted <= 1.0))
+                })
                 .collect();
             let n = inside.len().max(1) as f64;
             let eps: u32 = inside.iter().map(|s| s.episodes).sum();
             let succ: u32 = inside.iter().map(|s| s.successes).sum();
-            let p = if eps > 0 { f64::from(succ) / f64::from(eps) } else { 0.0 };
+            let p = if eps > 0 {
+                f64::from(succ) / f64::from(eps)
+            } else {
+                0.0
+            };
             CalibrationRow {
                 lo: w[0],
                 hi: w[1],
                 states: inside.len(),
                 predicted_mean: inside.iter().map(|s| s.predicted).sum::<f64>() / n,
                 empirical: p,
-                empirical_se: if eps > 0 { (p * (1.0 - p) / f64::from(eps)).sqrt() } else { 0.0 },
+                empirical_se: if eps > 0 {
+                    (p * (1.0 - p) / f64::from(eps)).sqrt()
+                } else {
+                    0.0
+                },
             }
         })
         .collect()

@@ -80,7 +80,12 @@ impl MirrorWorld {
             ));
         }
         self.rng = rng(seed, Stream::World);
-        let max_id = scene.cars.iter().map(|c| c.id).chain(scene.pedestrians.iter().map(|p| p.id)).max();
+        let max_id = scene
+            .cars
+            .iter()
+            .map(|c| c.id)
+            .chain(scene.pedestrians.iter().map(|p| p.id))
+            .max();
         self.next_id = max_id.map_or(1, |m| m + 1);
         self.scene = scene;
         self.outcome = self.evaluate_outcome();
