@@ -17,9 +17,11 @@ def main(d: str) -> None:
     prop = stormpy.parse_properties('Pmax=? [ !"collision" U "goal" ]')[0]
     env = stormpy.Environment()
     mm = env.solver().min_max()
-    # Sound value iteration: guaranteed absolute precision (plain VI can stop early).
-    mm.method = stormpy.environments.MinMaxMethod.SOUND_VALUE_ITERATION
-    mm.precision = stormpy.Rational("1/10000000000")
+    # Topological value iteration to an absolute precision of 1e-12. (Storm's sound and
+    # interval iteration did not terminate on these models: waiting loops form end components;
+    # policy iteration did not either on one of them.)
+    mm.method = stormpy.environments.MinMaxMethod.TOPOLOGICAL
+    mm.precision = stormpy.Rational("1/1000000000000")
     mm.relative_termination_criterion = False
     result = stormpy.model_checking(model, prop, environment=env)
     t2 = time.perf_counter()
