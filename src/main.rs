@@ -820,7 +820,17 @@ fn export_and_compare(
     let t0 = Instant::now();
     let (oracle, osweeps) = mdp.reach_avoid(1e-12, 10_000_000);
     let explicit_s = t0.elapsed().as_secs_f64();
-    let ours: Vec<f64> = mdp.origin.iter().map(|&st| v[st]).collect();
+    let ours: Vec<f64> = mdp
+        .origin
+        .iter()
+        .map(|&st| {
+            if st == safeturn::checker::explicit::SINK {
+                0.0
+            } else {
+                v[st]
+            }
+        })
+        .collect();
     let diff = |a: &[f64], b: &[f64]| {
         a.iter()
             .zip(b)
@@ -892,13 +902,13 @@ fn run_validation(
         t0.elapsed().as_secs_f64()
     );
     println!(
-        "{:>15} {:>7} {:>12} {:>18}",
-        "predicted P_S", "states", "mean P_S", "empirical ± se"
+        "{:>15} {:>7} {:>12} {:>18} {:>12}",
+        "predicted P_S", "states", "mean P_S", "success ± se", "collisions"
     );
     for r in rows {
         println!(
-            "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4}",
-            r.lo, r.hi, r.states, r.predicted_mean, r.empirical, r.empirical_se
+            "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4} {:>12.4}",
+            r.lo, r.hi, r.states, r.predicted_mean, r.empirical, r.empirical_se, r.collision_rate
         );
     }
     Ok(())

@@ -5,7 +5,7 @@ use std::path::Path;
 use std::process::Command;
 
 use rand::{RngExt, SeedableRng};
-use safeturn::checker::explicit::export_reachable;
+use safeturn::checker::explicit::{SINK, export_reachable};
 use safeturn::checker::{
     CheckerParams, Model, PsTable, Resolution, Scratch, TableMeta, build_table, solve,
 };
@@ -100,7 +100,7 @@ fn factorized_solver_agrees_with_the_explicit_oracle() {
         let (mdp, _) = export(&m, cars, peds);
         assert!(mdp.n_states() > 100, "{}", mdp.n_states());
         let (oracle, _) = mdp.reach_avoid(1e-13, 1_000_000);
-        for (i, &st) in mdp.origin.iter().enumerate() {
+        for (i, &st) in mdp.origin.iter().enumerate().filter(|(_, st)| **st != SINK) {
             assert!(
                 (v[st] - oracle[i]).abs() < 1e-6,
                 "state {st}: {} vs {}",
@@ -153,6 +153,7 @@ fn storm_agrees_on_every_exported_state() {
             .origin
             .iter()
             .zip(&storm)
+            .filter(|(st, _)| **st != SINK)
             .map(|(&st, &s)| (v[st] - s).abs())
             .fold(0.0, f64::max);
         assert!(worst < 1e-6, "largest difference to Storm {worst:e}");

@@ -14,9 +14,13 @@ pub struct ExplicitMdp {
     pub choices: Vec<Vec<Vec<(usize, f64)>>>,
     pub goal: Vec<bool>,
     pub collision: Vec<bool>,
-    /// The factorized model's state of each explicit state (for exports).
+    /// The factorized model's state of each explicit state (for exports); `SINK` for the
+    /// absorbing state that collisions during a step lead to.
     pub origin: Vec<usize>,
 }
+
+/// `origin` of the collision sink of an export.
+pub const SINK: usize = usize::MAX;
 
 impl ExplicitMdp {
     pub fn n_states(&self) -> usize {
@@ -47,9 +51,20 @@ impl ExplicitMdp {
                 if self.goal[s] || self.collision[s] {
                     continue;
                 }
+                // Each action's self-loop solved exactly: Q = p·V + r ⇒ r / (1 - p).
                 let best = self.choices[s]
                     .iter()
-                    .map(|succ| succ.iter().map(|&(t, p)| p * v[t]).sum::<f64>())
+                    .map(|succ| {
+                        let (mut r, mut stay) = (0.0, 0.0);
+                        for &(t, p) in succ {
+                            if t == s { stay += p } else { r += p * v[t] }
+                        }
+                        if stay < 1.0 - 1e-12 {
+                            r / (1.0 - stay)
+                        } else {
+                            0.0
+                        }
+                    })
                     .fold(0.0, f64::max);
                 delta = delta.max((best - v[s]).abs());
                 v[s] = best;
@@ -118,10 +133,15 @@ pub fn export_reachable(model: &Model, initial: &[usize]) -> (ExplicitMdp, Vec<u
                  queue: &mut Vec<usize>|
      -> usize {
         *index.entry(st).or_insert_with(|| {
-            let (e, c, p) = g.split(st);
             mdp.choices.push(Vec::new());
-            mdp.collision.push(model.is_collision(e, c, p));
-            mdp.goal.push(model.is_goal(e));
+            if st == SINK {
+                mdp.collision.push(true);
+                mdp.goal.push(false);
+            } else {
+                let (e, c, p) = g.split(st);
+                mdp.collision.push(model.is_collision(e, c, p));
+                mdp.goal.push(model.is_goal(e));
+            }
             mdp.origin.push(st);
             queue.push(mdp.choices.len() - 1);
             mdp.choices.len() - 1
@@ -137,18 +157,26 @@ pub fn export_reachable(model: &Model, initial: &[usize]) -> (ExplicitMdp, Vec<u
         let s = queue[head];
         head += 1;
         let st = mdp.origin[s];
-        if model.terminal_value(st).is_some() {
+        if st == SINK || model.terminal_value(st).is_some() {
             mdp.choices[s] = vec![vec![(s, 1.0)]];
             continue;
         }
         model.successors(st, &mut sc);
         let mut acts = Vec::with_capacity(4);
         for a in 0..4 {
+            let mask = (sc.swept >> (3 * a)) & 0b111;
             let mut dist: HashMap<usize, f64> = HashMap::new();
-            for &(e, we) in &sc.ego[a] {
-                for &(c, wc) in &sc.car {
-                    for &(p, wp) in &sc.ped {
-                        *dist.entry(g.state(e, c, p)).or_insert(0.0) += we * wc * wp;
+            for k in 0..sc.car_split.len() - 1 {
+                let outcome = &sc.car[sc.car_split[k]..sc.car_split[k + 1]];
+                if mask & (1 << k) != 0 {
+                    *dist.entry(SINK).or_insert(0.0) += outcome.iter().map(|x| x.1).sum::<f64>();
+                    continue;
+                }
+                for &(e, we) in &sc.ego[a] {
+                    for &(c, wc) in outcome {
+                        for &(p, wp) in &sc.ped {
+                            *dist.entry(g.state(e, c, p)).or_insert(0.0) += we * wc * wp;
+                        }
                     }
                 }
             }

@@ -76,6 +76,9 @@ pub struct Model {
     coll_ped: Vec<bool>,
     car_birth: Vec<(usize, f64)>,
     ped_birth: Vec<(usize, f64)>,
+    /// Per state: bit 3·a + k is set when, under ego action a and car-noise outcome k, the
+    /// motion during the step sweeps the ego through the car or the pedestrian.
+    swept: Vec<u16>,
     /// Standard deviation of the noise averaged over one model step.
     noise_sd: f64,
     ego_goal_index: usize,
@@ -86,8 +89,12 @@ pub struct Model {
 pub struct Scratch {
     pub ego: [Vec<(usize, f64)>; 4],
     pub car: Vec<(usize, f64)>,
+    /// Boundaries of the car-noise outcomes in `car` (outcome k is car[split[k]..split[k+1]]).
+    pub car_split: Vec<usize>,
+    /// Which (action, outcome) pairs collide during the step (see `Model::swept`).
+    pub swept: u16,
     pub ped: Vec<(usize, f64)>,
-    w_cache: Vec<(usize, f64, f64)>,
+    w_cache: Vec<(usize, u16, f64, f64)>,
 }
 
 impl Model {
@@ -199,7 +206,16 @@ impl Model {
             grid.ped_weights(k, 1, map.crossings[k].path.length(), w, &mut ped_birth);
         }
 
-        Model {
+        let ped_dims: Vec<(f64, f64)> = map
+            .crossings
+            .iter()
+            .map(|c| {
+                let spread = (c.width / 2.0 - params.pedestrian.lateral_margin).max(0.0);
+                (map.vtypes.ped.length, map.vtypes.ped.width + 2.0 * spread)
+            })
+            .collect();
+        let mut model = Model {
+            swept: Vec::new(),
             ego_goal_index: grid.ego_s.n - 1,
             noise_sd: params.car_accel_noise * (params.dt / checker.dt).sqrt(),
             grid,
@@ -212,7 +228,20 @@ impl Model {
             coll_ped,
             car_birth,
             ped_birth,
-        }
+        };
+        let swept: Vec<u16> = (0..n)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|st| {
+                if model.terminal_value(st).is_some() {
+                    0
+                } else {
+                    model.swept_bits(map, st, &ped_dims)
+                }
+            })
+            .collect();
+        model.swept = swept;
+        model
     }
 
     pub fn n_states(&self) -> usize {
@@ -251,6 +280,9 @@ impl Model {
             g.ego_weights(s, v, out);
         }
         sc.car.clear();
+        sc.car_split.clear();
+        sc.car_split.push(0);
+        sc.swept = self.swept[st];
         match d.car {
             None => sc.car.extend_from_slice(&self.car_birth),
             Some((slot, is, iv)) => {
@@ -268,11 +300,15 @@ impl Model {
                 if noise_applies(v0, a) && self.noise_sd > 0.0 {
                     for (z, w) in NOISE_POINTS {
                         push(a + z * self.noise_sd, w, &mut sc.car);
+                        sc.car_split.push(sc.car.len());
                     }
                 } else {
                     push(a, 1.0, &mut sc.car);
                 }
             }
+        }
+        if sc.car_split.last() != Some(&sc.car.len()) {
+            sc.car_split.push(sc.car.len());
         }
         sc.ped.clear();
         match d.ped {
@@ -319,30 +355,37 @@ impl Model {
     }
 
     /// (Σ over successors other than `st` of T·V, probability of `st` itself) per action.
+    /// Outcomes whose motion sweeps the ego through another road user go to a collision.
     fn q_parts(&self, st: usize, v: &[f64], sc: &mut Scratch) -> ([f64; 4], [f64; 4]) {
         self.successors(st, sc);
         let g = &self.grid;
         sc.w_cache.clear();
         let (mut r, mut p_self) = ([0.0; 4], [0.0; 4]);
         for a in 0..4 {
+            let mask = (sc.swept >> (3 * a)) & 0b111;
             let (mut total, mut stay) = (0.0, 0.0);
             for &(e, we) in &sc.ego[a] {
-                let (w, s) = match sc.w_cache.iter().find(|(k, _, _)| *k == e) {
-                    Some(&(_, w, s)) => (w, s),
+                let (w, s) = match sc.w_cache.iter().find(|(k, m, _, _)| *k == e && *m == mask) {
+                    Some(&(_, _, w, s)) => (w, s),
                     None => {
                         let (mut w, mut s) = (0.0, 0.0);
                         let base = e * g.n_car;
-                        for &(c, wc) in &sc.car {
-                            let row = (base + c) * g.n_ped;
-                            for &(p, wp) in &sc.ped {
-                                if row + p == st {
-                                    s += wc * wp;
-                                } else {
-                                    w += wc * wp * v[row + p];
+                        for k in 0..sc.car_split.len() - 1 {
+                            if mask & (1 << k) != 0 {
+                                continue; // this outcome collides on the way
+                            }
+                            for &(c, wc) in &sc.car[sc.car_split[k]..sc.car_split[k + 1]] {
+                                let row = (base + c) * g.n_ped;
+                                for &(p, wp) in &sc.ped {
+                                    if row + p == st {
+                                        s += wc * wp;
+                                    } else {
+                                        w += wc * wp * v[row + p];
+                                    }
                                 }
                             }
                         }
-                        sc.w_cache.push((e, w, s));
+                        sc.w_cache.push((e, mask, w, s));
                         (w, s)
                     }
                 };
@@ -353,6 +396,90 @@ impl Model {
             p_self[a] = stay;
         }
         (r, p_self)
+    }
+
+    /// The swept-collision bits of one state (see `swept`): the ego, the car (per noise
+    /// outcome) and the pedestrian move linearly from their grid positions to their continuous
+    /// successors, checked at every simulation step (0.1 s) of the model step.
+    fn swept_bits(&self, map: &Map, st: usize, ped_boxes: &[(f64, f64)]) -> u16 {
+        let g = &self.grid;
+        let d = g.decode(st);
+        let dt = self.checker.dt;
+        let vmax = self.params.speed_limit;
+        let substeps = ((dt / self.params.dt).round() as usize).max(1);
+        let (es, ev) = (g.ego_s.value(d.ego_s), g.speed.value(d.ego_v));
+        let ego_dims = map.vtypes.ego;
+        let car: Vec<(usize, f64, Vec<f64>)> = match d.car {
+            None => vec![],
+            Some((slot, is, iv)) => {
+                let (s0, v0) = (g.car_s[slot].value(is), g.speed.value(iv));
+                let a = f64::from(self.car_accel[st]);
+                let ends: Vec<f64> = if noise_applies(v0, a) && self.noise_sd > 0.0 {
+                    NOISE_POINTS
+                        .iter()
+                        .map(|(z, _)| advance(s0, v0, a + z * self.noise_sd, dt, vmax).0)
+                        .collect()
+                } else {
+                    vec![advance(s0, v0, a, dt, vmax).0]
+                };
+                vec![(map.car_routes[slot], s0, ends)]
+            }
+        };
+        let ped = d.ped.map(|(k, dir, is)| {
+            let s0 = g.ped_s[2 * k + dir].value(is);
+            let sign = if dir == 0 { 1.0 } else { -1.0 };
+            (k, s0, s0 + sign * f64::from(self.ped_speed[st]) * dt)
+        });
+        let n_out = car.first().map_or(1, |c| c.2.len());
+        // Nothing can be hit that is farther than both motions plus both half-diagonals.
+        let ego_pos = map.ego().pose(es).0;
+        let reach = |d: crate::map::Dims| d.length.hypot(d.width) / 2.0;
+        let max_travel = vmax * dt;
+        let car = car
+            .into_iter()
+            .filter(|(r, s0, _)| {
+                let p = map.routes[*r].pose(*s0).0;
+                (p - ego_pos).norm() <= 2.0 * max_travel + reach(ego_dims) + reach(map.vtypes.car)
+            })
+            .collect::<Vec<_>>();
+        let ped = ped.filter(|&(c, s0, _)| {
+            let p = map.crossings[c].path.point_at(s0);
+            let (l, w) = ped_boxes[c];
+            (p - ego_pos).norm() <= 2.0 * max_travel + reach(ego_dims) + l.hypot(w) / 2.0
+        });
+        if car.is_empty() && ped.is_none() {
+            return 0;
+        }
+        let mut bits = 0u16;
+        for a in 0..4 {
+            let es1 = advance(es, ev, self.params.ego_actions[a], dt, vmax).0;
+            for k in 0..n_out {
+                let hit = (1..=substeps).any(|j| {
+                    let f = j as f64 / substeps as f64;
+                    let (pos, h) = map.ego().pose(es + f * (es1 - es));
+                    let ego = OrientedBox::new(pos, h, ego_dims.length, ego_dims.width);
+                    let car_hit = car.first().is_some_and(|(r, s0, ends)| {
+                        let (p, h) = map.routes[*r].pose(s0 + f * (ends[k] - s0));
+                        ego.overlaps(&OrientedBox::new(
+                            p,
+                            h,
+                            map.vtypes.car.length,
+                            map.vtypes.car.width,
+                        ))
+                    });
+                    let ped_hit = ped.is_some_and(|(c, s0, s1)| {
+                        let (p, h) = map.crossings[c].path.to_world(s0 + f * (s1 - s0), 0.0);
+                        let (l, w) = ped_boxes[c];
+                        ego.overlaps(&OrientedBox::new(p, h, l, w))
+                    });
+                    car_hit || ped_hit
+                });
+                if hit {
+                    bits |= 1 << (3 * a + k);
+                }
+            }
+        }
+        bits
     }
 
     pub fn model_params(&self) -> &Params {

@@ -17,6 +17,9 @@ use crate::seed::fnv1a;
 
 const MAGIC: &[u8; 12] = b"SAFETURN-PS\0";
 pub const FORMAT_VERSION: u32 = 1;
+/// Version of the transition model; bump it whenever the model's semantics change so cached
+/// tables are rebuilt (2: collisions swept along each step).
+pub const MODEL_VERSION: u32 = 2;
 const SCALE: f64 = 65535.0;
 
 /// Rounds down, so stored values stay lower bounds.
@@ -32,6 +35,7 @@ pub fn dequantize(q: u16) -> f64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TableMeta {
     pub format_version: u32,
+    pub model_version: u32,
     pub checker: CheckerParams,
     pub params: Params,
     /// FNV-1a of the network and route files' bytes.
@@ -51,6 +55,7 @@ impl TableMeta {
     ) -> Result<Self> {
         Ok(TableMeta {
             format_version: FORMAT_VERSION,
+            model_version: MODEL_VERSION,
             checker: *checker,
             params: *params,
             map_hash: map_hash(map)?,
@@ -61,8 +66,14 @@ impl TableMeta {
 
     /// A short identity for cache file names.
     pub fn key(&self) -> String {
-        let id = serde_json::to_string(&(&self.checker, &self.params, &self.map_hash, self.states))
-            .unwrap_or_default();
+        let id = serde_json::to_string(&(
+            self.model_version,
+            &self.checker,
+            &self.params,
+            &self.map_hash,
+            self.states,
+        ))
+        .unwrap_or_default();
         format!("{:016x}", fnv1a(id.as_bytes()))
     }
 
@@ -71,6 +82,12 @@ impl TableMeta {
             return Some(format!(
                 "format version {} (expected {})",
                 self.format_version, expected.format_version
+            ));
+        }
+        if self.model_version != expected.model_version {
+            return Some(format!(
+                "it was built by model version {} (this build: {})",
+                self.model_version, expected.model_version
             ));
         }
         if self.map_hash != expected.map_hash {

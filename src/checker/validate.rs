@@ -44,6 +44,8 @@ pub struct Sample {
     pub state: usize,
     pub predicted: f64,
     pub successes: u32,
+    /// Episodes that ended in a collision (the others failed by not reaching the goal in time).
+    pub collisions: u32,
     pub episodes: u32,
 }
 
@@ -56,6 +58,8 @@ pub struct CalibrationRow {
     pub empirical: f64,
     /// Standard error of the empirical rate (episodes pooled).
     pub empirical_se: f64,
+    /// Fraction of the episodes that ended in a collision.
+    pub collision_rate: f64,
 }
 
 /// Runs `episodes` mirror episodes from each of `n_states` random non-terminal grid states.
@@ -92,7 +96,7 @@ pub fn validate(
             let ps = table.ps_pair(map, &scene, scene.cars.first(), scene.pedestrians.first());
             let predicted = ps.iter().fold(0.0f64, |m, &x| m.max(x));
             let mut world = MirrorWorld::new(map.clone(), world_params, scenario.clone());
-            let mut successes = 0;
+            let (mut successes, mut collisions) = (0, 0);
             for k in 0..episodes {
                 world.reset_to(
                     splitmix64(seed ^ (st as u64) << 8 ^ u64::from(k)),
@@ -104,11 +108,13 @@ pub fn validate(
                     world.step(params.ego_actions[safest_action(&ps)])?;
                 }
                 successes += u32::from(world.outcome() == Outcome::Goal);
+                collisions += u32::from(world.outcome() == Outcome::Collision);
             }
             Ok(Sample {
                 state: st,
                 predicted,
                 successes,
+                collisions,
                 episodes,
             })
         })
@@ -130,6 +136,7 @@ pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
             let n = inside.len().max(1) as f64;
             let eps: u32 = inside.iter().map(|s| s.episodes).sum();
             let succ: u32 = inside.iter().map(|s| s.successes).sum();
+            let coll: u32 = inside.iter().map(|s| s.collisions).sum();
             let p = if eps > 0 {
                 f64::from(succ) / f64::from(eps)
             } else {
@@ -143,6 +150,11 @@ pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
                 empirical: p,
                 empirical_se: if eps > 0 {
                     (p * (1.0 - p) / f64::from(eps)).sqrt()
+                } else {
+                    0.0
+                },
+                collision_rate: if eps > 0 {
+                    f64::from(coll) / f64::from(eps)
                 } else {
                     0.0
                 },
