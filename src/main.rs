@@ -11,7 +11,8 @@ use safeturn::params::Params;
 use safeturn::policy::PolicyKind;
 use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
-use safeturn::world::{MirrorWorld, WorldKind};
+use safeturn::world::sumo::{SumoOptions, SumoWorld, batch};
+use safeturn::world::{MirrorWorld, World, WorldKind};
 
 #[derive(Parser)]
 #[command(
@@ -62,6 +63,11 @@ enum Command {
         /// JSON output: one record per (scenario, policy), rewritten after each pair.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// SUMO: worker processes, each owning one libsumo. Results do not depend on it.
+        #[arg(long, default_value_t = 2)]
+        workers: usize,
+        #[command(flatten)]
+        sumo: SumoArgs,
         #[command(flatten)]
         map: MapArgs,
     },
@@ -81,6 +87,20 @@ enum Command {
         #[arg(long)]
         trace: Option<PathBuf>,
         #[command(flatten)]
+        sumo: SumoArgs,
+        /// SUMO: floating-car-data output (SUMO's --fcd-output).
+        #[arg(long)]
+        fcd: Option<PathBuf>,
+        /// SUMO: SUMO's collision output (--collision-output).
+        #[arg(long)]
+        collisions: Option<PathBuf>,
+        /// SUMO: watch the episode in sumo-gui (needs a display).
+        #[arg(long)]
+        gui: bool,
+        /// SUMO: delay between GUI steps (ms).
+        #[arg(long, default_value_t = 100)]
+        gui_delay: u32,
+        #[command(flatten)]
         map: MapArgs,
     },
     /// Print what the map derived from the network: routes, priorities, conflicts, crossings.
@@ -93,6 +113,30 @@ enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// Internal: one SUMO worker process of `eval --world sumo` (JSON lines on stdin/stdout).
+    #[command(hide = true)]
+    SumoWorker {
+        #[command(flatten)]
+        sumo: SumoArgs,
+        #[command(flatten)]
+        map: MapArgs,
+    },
+}
+
+#[derive(Args, Clone)]
+struct SumoArgs {
+    /// SUMO: configuration to load instead of sumo/scenario_<name>.sumocfg.
+    #[arg(long)]
+    sumocfg: Option<PathBuf>,
+}
+
+impl SumoArgs {
+    fn options(&self) -> SumoOptions {
+        SumoOptions {
+            config: self.sumocfg.clone(),
+            ..SumoOptions::default()
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -103,6 +147,17 @@ enum BenchCommand {
         scenario: String,
         #[arg(long, default_value_t = 2000)]
         episodes: u64,
+        #[command(flatten)]
+        map: MapArgs,
+    },
+    /// SUMO: bare libsumo stepping vs the full controller loop, measured in one run.
+    Sumo {
+        #[arg(long, default_value = "e")]
+        scenario: String,
+        #[arg(long, default_value_t = 200)]
+        episodes: u64,
+        #[command(flatten)]
+        sumo: SumoArgs,
         #[command(flatten)]
         map: MapArgs,
     },
@@ -127,9 +182,16 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             threads,
             out,
+            workers,
+            sumo,
             map,
         } => {
-            WorldKind::parse(&world)?;
+            let kind = WorldKind::parse(&world)?;
+            if kind == WorldKind::Sumo {
+                return eval_sumo(
+                    &scenario, &policy, episodes, seed, workers, out, &sumo, &map,
+                );
+            }
             let scenarios = Scenario::parse_list(&scenario)?;
             let policies = PolicyKind::parse_list(&policy)?;
             if episodes == 0 {
@@ -169,13 +231,32 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             episode,
             trace,
+            sumo,
+            fcd,
+            collisions,
+            gui,
+            gui_delay,
             map,
         } => {
-            WorldKind::parse(&world)?;
+            let kind = WorldKind::parse(&world)?;
             let sc = Scenario::get(&scenario)?;
             let pk = PolicyKind::parse(&policy)?;
             let map = Arc::new(map.load(&params)?);
-            let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
+            let mut w: Box<dyn World> = match kind {
+                WorldKind::Mirror => Box::new(MirrorWorld::new(map.clone(), params, sc.clone())),
+                WorldKind::Sumo => Box::new(SumoWorld::new(
+                    map.clone(),
+                    params,
+                    sc.clone(),
+                    SumoOptions {
+                        fcd: fcd.clone(),
+                        collisions: collisions.clone(),
+                        gui,
+                        gui_delay_ms: gui_delay,
+                        ..sumo.options()
+                    },
+                )?),
+            };
             let mut pol = pk.build();
             let ep_seed = safeturn::seed::episode_seed(seed, sc.name, episode);
             let mut writer = match &trace {
@@ -184,7 +265,7 @@ fn run(cli: Cli) -> Result<()> {
             };
             let mut werr = None;
             let (outcome, steps) =
-                eval::run_episode(&mut w, pol.as_mut(), &params, ep_seed, |scene, a| {
+                eval::run_episode(w.as_mut(), pol.as_mut(), &params, ep_seed, |scene, a| {
                     if let Some(tw) = writer.as_mut()
                         && let Err(e) = tw.write_scene(&map, scene, params.ego_actions[a])
                     {
@@ -195,7 +276,6 @@ fn run(cli: Cli) -> Result<()> {
                 return Err(e);
             }
             if let Some(mut tw) = writer {
-                use safeturn::world::World;
                 tw.write_scene(&map, w.scene(), f64::NAN)?;
                 tw.finish()?;
             }
@@ -217,6 +297,12 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(p) = trace {
                 println!("trace: {}", p.display());
             }
+            drop(w); // closes SUMO, which flushes its outputs
+            for (what, p) in [("fcd", fcd), ("collisions", collisions)] {
+                if let Some(p) = p {
+                    println!("{what}: {}", p.display());
+                }
+            }
             Ok(())
         }
         Command::Map { map } => {
@@ -236,11 +322,197 @@ fn run(cli: Cli) -> Result<()> {
             let map = Arc::new(map.load(&params)?);
             bench_mirror(&map, &params, &sc, episodes)
         }
+        Command::Bench {
+            what:
+                BenchCommand::Sumo {
+                    scenario,
+                    episodes,
+                    sumo,
+                    map,
+                },
+        } => {
+            let sc = Scenario::get(&scenario)?;
+            let map = Arc::new(map.load(&params)?);
+            bench_sumo(&map, &params, &sc, episodes, sumo.options())
+        }
+        Command::SumoWorker { sumo, map } => {
+            let map = Arc::new(map.load(&params)?);
+            batch::worker_main(map, params, sumo.options())
+        }
     }
 }
 
+/// `eval --world sumo`: worker processes, episodes file for resuming, the mirror's JSON.
+#[allow(clippy::too_many_arguments)]
+fn eval_sumo(
+    scenario: &str,
+    policy: &str,
+    episodes: u64,
+    seed: u64,
+    workers: usize,
+    out: Option<PathBuf>,
+    sumo: &SumoArgs,
+    map: &MapArgs,
+) -> Result<()> {
+    let scenarios = Scenario::parse_list(scenario)?;
+    let policies = PolicyKind::parse_list(policy)?;
+    if episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--episodes must be at least 1".into(),
+        ));
+    }
+    if workers == 0 {
+        return Err(Error::InvalidArgument(
+            "--workers must be at least 1".into(),
+        ));
+    }
+    // Fail early, in this process, when the map or SUMO is missing.
+    map.load(&Params::default())?;
+    safeturn::world::sumo::Sumo::open(safeturn::world::sumo::Backend::Libsumo)?;
+    let mut args = vec![
+        "--net".to_string(),
+        map.net.display().to_string(),
+        "--routes".into(),
+        map.routes.display().to_string(),
+    ];
+    if let Some(c) = &sumo.sumocfg {
+        args.extend(["--sumocfg".into(), c.display().to_string()]);
+    }
+    let episodes_file = out.as_deref().map(batch::episodes_path);
+    let log = out
+        .as_deref()
+        .map(|o| PathBuf::from(format!("{}.workers.log", o.with_extension("").display())));
+    let spec = batch::WorkerSpec::this_binary(args, log)?;
+    let mut records: Vec<batch::SumoEvalRecord> = Vec::new();
+    for sc in &scenarios {
+        for &pk in &policies {
+            let pb = eval::progress_bar(episodes);
+            pb.set_prefix(format!("{} {}", sc.name, pk.name()));
+            let (_, rec) = batch::evaluate(
+                &spec,
+                sc,
+                pk,
+                episodes,
+                seed,
+                workers,
+                episodes_file.as_deref(),
+                &pb,
+            )?;
+            pb.finish_and_clear();
+            records.push(rec);
+            if let Some(path) = &out {
+                eval::write_json_atomic(path, &records)?;
+            }
+        }
+    }
+    let plain: Vec<EvalRecord> = records.iter().map(|r| r.record.clone()).collect();
+    print!("{}", eval::format_table(&plain));
+    for r in &records {
+        if r.failed > 0 || r.collision_disagreements > 0 {
+            println!(
+                "{}: {} failed episodes, {} steps where SUMO's collision report and the box test disagreed",
+                r.record.scenario, r.failed, r.collision_disagreements
+            );
+        }
+    }
+    if let Some(path) = &out {
+        println!("wrote {}", path.display());
+        if let Some(e) = &episodes_file {
+            println!("episodes: {}", e.display());
+        }
+    }
+    Ok(())
+}
+
+/// Steps/s of libsumo's own step against the whole controller loop, in one run: the time
+/// spent inside `simulation.step` is measured within the loop that also reads the state,
+/// spawns the demand, runs the policy and sets the ego's speed.
+fn bench_sumo(
+    map: &Arc<Map>,
+    params: &Params,
+    sc: &Scenario,
+    episodes: u64,
+    opts: SumoOptions,
+) -> Result<()> {
+    if episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--episodes must be at least 1".into(),
+        ));
+    }
+    let mut w = SumoWorld::new(map.clone(), *params, sc.clone(), opts)?;
+    w.log_disagreements = false;
+    let mut pol = PolicyKind::RuleBased.build();
+    let mut policy_time = std::time::Duration::ZERO;
+    let mut loop_time = std::time::Duration::ZERO;
+    let mut entity_steps = 0u64;
+    let mut steps = 0u64;
+    let start = Instant::now();
+    for ep in 0..episodes {
+        let seed = safeturn::seed::episode_seed(99, sc.name, ep);
+        w.reset(seed)?;
+        pol.reset(seed);
+        let t_loop = Instant::now();
+        while !w.outcome().is_terminal() {
+            let t = Instant::now();
+            let perceived = w.scene().without_routes();
+            let a = pol.act(w.map(), params, &perceived);
+            policy_time += t.elapsed();
+            entity_steps += w.scene().entity_count() as u64;
+            w.step(params.ego_actions[a])?;
+            steps += 1;
+        }
+        loop_time += t_loop.elapsed();
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let st = *w.stats();
+    // The reset's own insertion step is part of load, not of the loop.
+    let step_s = st.step_time.as_secs_f64() * (steps as f64 / st.steps as f64);
+    let loop_s = loop_time.as_secs_f64();
+    let per = |d: f64| 1e3 * d / steps as f64;
+    println!(
+        "SUMO benchmark, scenario {}, rule-based ego, {} episodes, {} steps ({:.1} entities/step)",
+        sc.name,
+        episodes,
+        steps,
+        entity_steps as f64 / steps as f64
+    );
+    println!(
+        "  bare libsumo simulation.step   {:>9.0} steps/s  ({:.4} ms/step)",
+        steps as f64 / step_s,
+        per(step_s)
+    );
+    println!(
+        "  full controller loop           {:>9.0} steps/s  ({:.4} ms/step)",
+        steps as f64 / loop_s,
+        per(loop_s)
+    );
+    let read = st.read_time.as_secs_f64() * (steps as f64 / st.steps as f64);
+    let control = st.control_time.as_secs_f64();
+    let pol_s = policy_time.as_secs_f64();
+    println!(
+        "    of which: state read {:.4} ms, SUMO control calls (setSpeed, spawns, getCollisions) {:.4} ms, policy {:.4} ms, rest {:.4} ms",
+        per(read),
+        per(control),
+        per(pol_s),
+        per(loop_s - step_s - read - control - pol_s).max(0.0)
+    );
+    println!(
+        "  ratio loop/step {:.3}: the loop adds {:.1} % to the SUMO step ({:.1} % from the controller itself, {:.1} % from reading and driving SUMO)",
+        loop_s / step_s,
+        100.0 * (loop_s - step_s) / step_s,
+        100.0 * pol_s / step_s,
+        100.0 * (loop_s - step_s - pol_s) / step_s
+    );
+    println!(
+        "  resets: {:.1} ms per load; whole run {:.1} episodes/s ({:.2} s)",
+        1e3 * st.load_time.as_secs_f64() / episodes as f64,
+        episodes as f64 / wall,
+        wall
+    );
+    Ok(())
+}
+
 fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -> Result<()> {
-    use safeturn::world::World;
     if episodes == 0 {
         return Err(Error::InvalidArgument(
             "--episodes must be at least 1".into(),

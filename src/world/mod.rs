@@ -1,13 +1,15 @@
-//! Worlds the ego drives in: the standalone mirror simulator (and the SUMO bridge later). The
+//! Worlds the ego drives in: the standalone mirror simulator and Eclipse SUMO (libsumo). The
 //! controller code is the same for all of them.
 
 pub mod mirror;
+pub mod sumo;
 
 use crate::error::{Error, Result};
 use crate::map::Map;
 use crate::scene::{Outcome, Scene};
 
 pub use mirror::MirrorWorld;
+pub use sumo::SumoWorld;
 
 pub trait World {
     /// Starts a new episode whose randomness is fully determined by `seed`.
@@ -24,14 +26,16 @@ pub trait World {
 #[serde(rename_all = "lowercase")]
 pub enum WorldKind {
     Mirror,
+    Sumo,
 }
 
 impl WorldKind {
-    pub const VALID: &'static str = "mirror";
+    pub const VALID: &'static str = "mirror, sumo";
 
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "mirror" => Ok(WorldKind::Mirror),
+            "sumo" => Ok(WorldKind::Sumo),
             _ => Err(Error::UnknownWorld {
                 name: s.into(),
                 valid: Self::VALID.into(),
@@ -42,6 +46,7 @@ impl WorldKind {
     pub fn name(self) -> &'static str {
         match self {
             WorldKind::Mirror => "mirror",
+            WorldKind::Sumo => "sumo",
         }
     }
 }

@@ -1,0 +1,518 @@
+//! Batch evaluation on SUMO with worker processes. libsumo holds one simulation per process,
+//! so `eval --world sumo --workers N` runs N children of this binary (`safeturn sumo-worker`),
+//! each owning one libsumo, and talks to them in JSON lines: a task (scenario, policy, episode,
+//! seed) on the child's stdin, a result on its stdout behind a marker (SUMO may print to stdout
+//! too).
+//!
+//! Every episode's seed comes from (run seed, scenario, episode), so the results do not depend
+//! on the number of workers. Each finished episode is appended (and flushed) to a JSONL file;
+//! a batch started again skips the episodes already there. A worker that dies (SUMO crash,
+//! kill) loses only the episode it was running: that one is retried once on a fresh worker and
+//! then recorded as `failed`, and the batch goes on.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::Instant;
+
+use indicatif::ProgressBar;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::eval::{EpisodeResult, EvalRecord, run_episode, summarize};
+use crate::map::Map;
+use crate::params::Params;
+use crate::policy::PolicyKind;
+use crate::scenario::Scenario;
+use crate::scene::Outcome;
+use crate::seed::episode_seed;
+
+use super::{SumoOptions, SumoWorld};
+
+/// Marks a result line on a worker's stdout.
+pub const MARKER: &str = "@@safeturn-result ";
+
+/// Test hook: a worker aborts (as a SUMO crash would) when it is given one of these episodes.
+pub const CRASH_ENV: &str = "SAFETURN_SUMO_CRASH_EPISODES";
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Task {
+    pub scenario: String,
+    pub policy: String,
+    pub episode: u64,
+    /// The episode's seed (from the run seed, scenario and episode index).
+    pub seed: u64,
+}
+
+/// How an episode ended, including a worker that died twice on it.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum BatchOutcome {
+    Goal,
+    Collision,
+    Timeout,
+    Failed,
+}
+
+impl From<Outcome> for BatchOutcome {
+    fn from(o: Outcome) -> Self {
+        match o {
+            Outcome::Goal => BatchOutcome::Goal,
+            Outcome::Collision => BatchOutcome::Collision,
+            Outcome::Timeout | Outcome::Running => BatchOutcome::Timeout,
+        }
+    }
+}
+
+/// A worker's answer to a task.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TaskResult {
+    pub episode: u64,
+    pub outcome: BatchOutcome,
+    pub steps: u32,
+    /// Steps where SUMO's collision report and the box test disagreed.
+    pub disagreements: u64,
+    /// Set when the episode raised an error instead of finishing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// One line of the episodes file.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct EpisodeRecord {
+    pub scenario: String,
+    pub policy: String,
+    pub world: String,
+    pub seed: u64,
+    pub episode: u64,
+    pub outcome: BatchOutcome,
+    pub steps: u32,
+    pub attempts: u32,
+    pub disagreements: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// The evaluation record of a SUMO batch: the mirror's fields plus the failed episodes.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SumoEvalRecord {
+    #[serde(flatten)]
+    pub record: EvalRecord,
+    /// Episodes whose worker died twice (excluded from the rates).
+    pub failed: u64,
+    /// Steps where SUMO's collision report and the oriented-box test disagreed.
+    pub collision_disagreements: u64,
+}
+
+/// The episodes file that goes with an evaluation output `FILE.json`: `FILE.episodes.jsonl`.
+pub fn episodes_path(out: &Path) -> PathBuf {
+    let stem = out.with_extension("");
+    PathBuf::from(format!("{}.episodes.jsonl", stem.display()))
+}
+
+/// Runs the worker protocol on stdin/stdout until stdin closes.
+pub fn worker_main(map: Arc<Map>, params: Params, opts: SumoOptions) -> Result<()> {
+    let crash: Vec<u64> = std::env::var(CRASH_ENV)
+        .unwrap_or_default()
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect();
+    let stdin = std::io::stdin();
+    let mut world: Option<SumoWorld> = None;
+    for line in stdin.lock().lines() {
+        let line = line.map_err(|e| Error::Other(format!("worker stdin: {e}")))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let task: Task = serde_json::from_str(&line)
+            .map_err(|e| Error::Other(format!("worker: bad task {line:?}: {e}")))?;
+        if crash.contains(&task.episode) {
+            eprintln!("worker: aborting on episode {} ({CRASH_ENV})", task.episode);
+            std::process::abort();
+        }
+        let result = run_task(&map, &params, &opts, &mut world, &task);
+        let r = match result {
+            Ok(r) => r,
+            Err(e) => TaskResult {
+                episode: task.episode,
+                outcome: BatchOutcome::Failed,
+                steps: 0,
+                disagreements: 0,
+                error: Some(e.to_string()),
+            },
+        };
+        let text = serde_json::to_string(&r).map_err(|e| Error::Other(e.to_string()))?;
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "\n{MARKER}{text}")
+            .and_then(|_| out.flush())
+            .map_err(|e| Error::Other(format!("worker stdout: {e}")))?;
+    }
+    if let Some(w) = &world {
+        w.sumo().close();
+    }
+    Ok(())
+}
+
+fn run_task(
+    map: &Arc<Map>,
+    params: &Params,
+    opts: &SumoOptions,
+    world: &mut Option<SumoWorld>,
+    task: &Task,
+) -> Result<TaskResult> {
+    let scenario = Scenario::get(&task.scenario)?;
+    let policy = PolicyKind::parse(&task.policy)?;
+    let w = match world {
+        Some(w) => {
+            w.set_scenario(scenario);
+            w
+        }
+        None => world.insert(SumoWorld::new(
+            map.clone(),
+            *params,
+            scenario,
+            opts.clone(),
+        )?),
+    };
+    w.log_disagreements = false;
+    let before = w.stats().collision_disagreements;
+    let mut pol = policy.build();
+    let (outcome, steps) = run_episode(w, pol.as_mut(), params, task.seed, |_, _| {})?;
+    Ok(TaskResult {
+        episode: task.episode,
+        outcome: outcome.into(),
+        steps,
+        disagreements: w.stats().collision_disagreements - before,
+        error: None,
+    })
+}
+
+/// How to start workers.
+#[derive(Debug, Clone)]
+pub struct WorkerSpec {
+    pub exe: PathBuf,
+    /// Arguments after the executable, e.g. `["sumo-worker", "--net", …]`.
+    pub args: Vec<String>,
+    /// Where the workers' stderr goes (appended); `None` inherits it.
+    pub log: Option<PathBuf>,
+}
+
+impl WorkerSpec {
+    /// This binary's hidden `sumo-worker` subcommand.
+    pub fn this_binary(args: Vec<String>, log: Option<PathBuf>) -> Result<Self> {
+        let exe = std::env::current_exe()
+            .map_err(|e| Error::Other(format!("cannot find this executable: {e}")))?;
+        let mut a = vec!["sumo-worker".to_string()];
+        a.extend(args);
+        Ok(WorkerSpec { exe, args: a, log })
+    }
+}
+
+struct Worker {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+}
+
+impl Worker {
+    fn spawn(spec: &WorkerSpec) -> Result<Worker> {
+        let stderr = match &spec.log {
+            Some(p) => Stdio::from(
+                std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(p)
+                    .map_err(|e| Error::io(p, e))?,
+            ),
+            None => Stdio::inherit(),
+        };
+        let mut child = Command::new(&spec.exe)
+            .args(&spec.args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(stderr)
+            .spawn()
+            .map_err(|e| {
+                Error::Other(format!("cannot start worker {}: {e}", spec.exe.display()))
+            })?;
+        let stdin = child.stdin.take().expect("piped stdin");
+        let stdout = BufReader::new(child.stdout.take().expect("piped stdout"));
+        Ok(Worker {
+            child,
+            stdin,
+            stdout,
+        })
+    }
+
+    /// Sends a task and waits for its result; `None` when the worker died.
+    fn run(&mut self, task: &Task) -> Option<TaskResult> {
+        let line = serde_json::to_string(task).ok()?;
+        writeln!(self.stdin, "{line}").ok()?;
+        self.stdin.flush().ok()?;
+        let mut buf = String::new();
+        loop {
+            buf.clear();
+            match self.stdout.read_line(&mut buf) {
+                Ok(0) | Err(_) => return None,
+                Ok(_) => {
+                    if let Some(i) = buf.find(MARKER) {
+                        let r: TaskResult =
+                            serde_json::from_str(buf[i + MARKER.len()..].trim()).ok()?;
+                        if r.episode == task.episode {
+                            return Some(r);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn kill(mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    fn finish(self) {
+        let Worker {
+            mut child, stdin, ..
+        } = self;
+        drop(stdin); // EOF: the worker closes SUMO and exits
+        let _ = child.wait();
+    }
+}
+
+/// Reads the finished episodes of (scenario, policy, seed) from an episodes file.
+pub fn read_done(
+    path: &Path,
+    scenario: &str,
+    policy: &str,
+    seed: u64,
+) -> Result<BTreeMap<u64, EpisodeRecord>> {
+    let mut done = BTreeMap::new();
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(done),
+        Err(e) => return Err(Error::io(path, e)),
+    };
+    for line in text.lines() {
+        // A line cut short by an interrupted batch does not parse and is run again.
+        let Ok(r) = serde_json::from_str::<EpisodeRecord>(line) else {
+            continue;
+        };
+        if r.scenario == scenario && r.policy == policy && r.seed == seed && r.world == "sumo" {
+            done.insert(r.episode, r);
+        }
+    }
+    Ok(done)
+}
+
+/// Evaluates one (scenario, policy) pair on SUMO with `workers` worker processes.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate(
+    spec: &WorkerSpec,
+    scenario: &Scenario,
+    policy: PolicyKind,
+    episodes: u64,
+    seed: u64,
+    workers: usize,
+    episodes_file: Option<&Path>,
+    progress: &ProgressBar,
+) -> Result<(Vec<EpisodeRecord>, SumoEvalRecord)> {
+    if episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--episodes must be at least 1".into(),
+        ));
+    }
+    let start = Instant::now();
+    let mut done = match episodes_file {
+        Some(p) => read_done(p, scenario.name, policy.name(), seed)?,
+        None => BTreeMap::new(),
+    };
+    done.retain(|&e, _| e < episodes);
+    progress.inc(done.len() as u64);
+    let todo: VecDeque<(Task, u32)> = (0..episodes)
+        .filter(|e| !done.contains_key(e))
+        .map(|episode| {
+            (
+                Task {
+                    scenario: scenario.name.to_string(),
+                    policy: policy.name().to_string(),
+                    episode,
+                    seed: episode_seed(seed, scenario.name, episode),
+                },
+                1,
+            )
+        })
+        .collect();
+    let n_todo = todo.len();
+    let mut file = match episodes_file {
+        Some(p) if n_todo > 0 => {
+            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+            }
+            let mut f = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(p)
+                .map_err(|e| Error::io(p, e))?;
+            // An interrupted batch may have left half a line: start on a fresh one.
+            let text = std::fs::read(p).map_err(|e| Error::io(p, e))?;
+            if text.last().is_some_and(|&c| c != b'\n') {
+                writeln!(f).map_err(|e| Error::Write {
+                    path: p.to_path_buf(),
+                    source: e,
+                })?;
+            }
+            Some(f)
+        }
+        _ => None,
+    };
+    let queue = Arc::new(Mutex::new(todo));
+    let (tx, rx) = mpsc::channel::<EpisodeRecord>();
+    let mut handles = Vec::new();
+    let spawn_error: Arc<Mutex<Option<Error>>> = Arc::new(Mutex::new(None));
+    for _ in 0..workers.max(1).min(n_todo) {
+        let queue = queue.clone();
+        let tx = tx.clone();
+        let spec = spec.clone();
+        let spawn_error = spawn_error.clone();
+        let (sc, pol) = (scenario.name.to_string(), policy.name().to_string());
+        handles.push(std::thread::spawn(move || {
+            let mut worker: Option<Worker> = None;
+            loop {
+                let Some((task, attempt)) = queue.lock().unwrap().pop_front() else {
+                    break;
+                };
+                if worker.is_none() {
+                    match Worker::spawn(&spec) {
+                        Ok(w) => worker = Some(w),
+                        Err(e) => {
+                            spawn_error.lock().unwrap().get_or_insert(e);
+                            queue.lock().unwrap().clear();
+                            break;
+                        }
+                    }
+                }
+                let record = |outcome, steps, disagreements, error| EpisodeRecord {
+                    scenario: sc.clone(),
+                    policy: pol.clone(),
+                    world: "sumo".into(),
+                    seed,
+                    episode: task.episode,
+                    outcome,
+                    steps,
+                    attempts: attempt,
+                    disagreements,
+                    error,
+                };
+                match worker.as_mut().unwrap().run(&task) {
+                    Some(r) if r.outcome == BatchOutcome::Failed && attempt < 2 => {
+                        // The episode raised an error: retry once on a fresh worker.
+                        worker.take().unwrap().kill();
+                        queue.lock().unwrap().push_front((task, attempt + 1));
+                    }
+                    Some(r) => {
+                        let _ = tx.send(record(r.outcome, r.steps, r.disagreements, r.error));
+                    }
+                    None => {
+                        worker.take().unwrap().kill();
+                        if attempt < 2 {
+                            queue.lock().unwrap().push_front((task, attempt + 1));
+                        } else {
+                            let _ = tx.send(record(
+                                BatchOutcome::Failed,
+                                0,
+                                0,
+                                Some("worker died twice on this episode".into()),
+                            ));
+                        }
+                    }
+                }
+            }
+            if let Some(w) = worker {
+                w.finish();
+            }
+        }));
+    }
+    drop(tx);
+    let mut write_err = None;
+    for r in rx {
+        if let Some(f) = file.as_mut() {
+            let line = serde_json::to_string(&r).map_err(|e| Error::Other(e.to_string()))?;
+            if let Err(e) = writeln!(f, "{line}").and_then(|_| f.flush()) {
+                write_err.get_or_insert(e);
+            }
+        }
+        progress.inc(1);
+        done.insert(r.episode, r);
+    }
+    for h in handles {
+        let _ = h.join();
+    }
+    if let Some(e) = spawn_error.lock().unwrap().take() {
+        return Err(e);
+    }
+    if let (Some(e), Some(p)) = (write_err, episodes_file) {
+        return Err(Error::Write {
+            path: p.to_path_buf(),
+            source: e,
+        });
+    }
+    let records: Vec<EpisodeRecord> = done.into_values().collect();
+    let summary = summarize_records(&records, scenario, policy, episodes, seed, start);
+    Ok((records, summary))
+}
+
+/// The evaluation record of finished episodes (failed ones are counted, not rated).
+pub fn summarize_records(
+    records: &[EpisodeRecord],
+    scenario: &Scenario,
+    policy: PolicyKind,
+    episodes: u64,
+    seed: u64,
+    start: Instant,
+) -> SumoEvalRecord {
+    let results: Vec<EpisodeResult> = records
+        .iter()
+        .filter_map(|r| {
+            let outcome = match r.outcome {
+                BatchOutcome::Goal => Outcome::Goal,
+                BatchOutcome::Collision => Outcome::Collision,
+                BatchOutcome::Timeout => Outcome::Timeout,
+                BatchOutcome::Failed => return None,
+            };
+            Some(EpisodeResult {
+                episode: r.episode,
+                outcome,
+                steps: r.steps,
+            })
+        })
+        .collect();
+    let s = summarize(&results);
+    SumoEvalRecord {
+        record: EvalRecord {
+            scenario: scenario.name.to_string(),
+            policy: policy.name().to_string(),
+            world: "sumo".into(),
+            episodes,
+            seed,
+            steps_mean: s.steps_mean,
+            steps_se: s.steps_se,
+            collision_rate: s.collision_rate,
+            collision_se: s.collision_se,
+            collision_upper95: s.collision_upper95,
+            timeout_rate: s.timeout_rate,
+            goal_rate: s.goal_rate,
+            steps_all_mean: s.steps_all_mean,
+            steps_all_se: s.steps_all_se,
+            wall_s: start.elapsed().as_secs_f64(),
+        },
+        failed: records
+            .iter()
+            .filter(|r| r.outcome == BatchOutcome::Failed)
+            .count() as u64,
+        collision_disagreements: records.iter().map(|r| r.disagreements).sum(),
+    }
+}

@@ -1,0 +1,415 @@
+//! The only place that talks to Python: an embedded interpreter (pyo3) importing `libsumo`
+//! (or `traci` for sumo-gui) from the project's virtual environment, with every SUMO function
+//! the world needs looked up once (shared/reference/sumo-notes.md §10a).
+//!
+//! libsumo holds one simulation per process; a second `start` would silently replace the first,
+//! so [`Sumo::begin`] starts once per process and reloads afterwards.
+
+use std::path::PathBuf;
+use std::sync::Once;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList, PyTuple};
+
+use crate::error::{Error, Result};
+
+/// How this process drives SUMO.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Backend {
+    /// libsumo in this process: fast, headless.
+    Libsumo,
+    /// traci talking to a sumo-gui child process (libsumo has no GUI).
+    Gui,
+}
+
+/// The project's virtual environment: `$SAFETURN_VENV`, else `<crate>/.venv`.
+pub fn venv_dir() -> PathBuf {
+    std::env::var_os("SAFETURN_VENV")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv"))
+}
+
+pub const INSTALL_HINT: &str = "SUMO is not installed: run scripts/setup-sumo.sh";
+
+static PYTHON_ENV: Once = Once::new();
+/// Whether this process has started a SUMO simulation (later episodes reload it).
+static STARTED: AtomicBool = AtomicBool::new(false);
+
+/// Points the embedded interpreter at the venv before its first use.
+fn prepare_python() -> Result<()> {
+    let py = venv_dir().join("bin/python");
+    if !py.exists() {
+        return Err(Error::Other(format!(
+            "{INSTALL_HINT} (no Python environment at {})",
+            venv_dir().display()
+        )));
+    }
+    PYTHON_ENV.call_once(|| {
+        if std::env::var_os("PYTHONEXECUTABLE").is_none() {
+            // SAFETY: runs once, before the interpreter exists and before any SUMO thread;
+            // nothing in this crate reads the environment concurrently with it.
+            unsafe { std::env::set_var("PYTHONEXECUTABLE", &py) };
+        }
+    });
+    Ok(())
+}
+
+/// The message of a Python exception (libsumo's `TraCIException` text).
+fn py_msg(py: Python<'_>, e: &PyErr) -> String {
+    e.value(py)
+        .str()
+        .map(|s| s.to_string())
+        .unwrap_or_else(|_| format!("{e}"))
+}
+
+fn err(py: Python<'_>, what: &str, e: PyErr) -> Error {
+    Error::Other(format!("SUMO {what}: {}", py_msg(py, &e)))
+}
+
+fn ext<'py, T>(py: Python<'py>, what: &str, v: PyResult<Bound<'py, PyAny>>) -> Result<T>
+where
+    T: FromPyObjectOwned<'py>,
+{
+    let v = v.map_err(|e| err(py, what, e))?;
+    v.extract::<T>().map_err(|e| err(py, what, e.into()))
+}
+
+/// A collision SUMO reported.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Collision {
+    pub collider: String,
+    pub victim: String,
+    pub kind: String,
+}
+
+/// Handles on the SUMO functions, looked up once.
+pub struct Sumo {
+    backend: Backend,
+    module: Py<PyAny>,
+    start: Py<PyAny>,
+    load: Py<PyAny>,
+    close: Py<PyAny>,
+    step: Py<PyAny>,
+    get_time: Py<PyAny>,
+    get_collisions: Py<PyAny>,
+    route_add: Py<PyAny>,
+    veh_add: Py<PyAny>,
+    veh_ids: Py<PyAny>,
+    veh_pos: Py<PyAny>,
+    veh_angle: Py<PyAny>,
+    veh_speed: Py<PyAny>,
+    veh_distance: Py<PyAny>,
+    veh_set_speed: Py<PyAny>,
+    veh_speed_mode: Py<PyAny>,
+    veh_lc_mode: Py<PyAny>,
+    vtype_decel: Py<PyAny>,
+    per_add: Py<PyAny>,
+    per_walk: Py<PyAny>,
+    per_ids: Py<PyAny>,
+    per_pos: Py<PyAny>,
+    per_angle: Py<PyAny>,
+    per_speed: Py<PyAny>,
+}
+
+/// A pose read from SUMO: front-bumper centre and navigational angle (degrees, 0 = north,
+/// clockwise), plus speed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawPose {
+    pub x: f64,
+    pub y: f64,
+    pub angle_deg: f64,
+    pub speed: f64,
+}
+
+impl Sumo {
+    /// Imports the backend from the venv; a missing SUMO is reported with the install command.
+    pub fn open(backend: Backend) -> Result<Sumo> {
+        prepare_python()?;
+        Python::attach(|py| {
+            let name = match backend {
+                Backend::Libsumo => "libsumo",
+                Backend::Gui => "traci",
+            };
+            let module = py.import(name).map_err(|e| {
+                Error::Other(format!(
+                    "{INSTALL_HINT} (import {name} failed in {}: {})",
+                    venv_dir().display(),
+                    py_msg(py, &e)
+                ))
+            })?;
+            let get = |path: &str| -> Result<Py<PyAny>> {
+                let mut obj: Bound<'_, PyAny> = module.clone().into_any();
+                for part in path.split('.') {
+                    obj = obj
+                        .getattr(part)
+                        .map_err(|e| err(py, &format!("lookup {name}.{path}"), e))?;
+                }
+                Ok(obj.unbind())
+            };
+            Ok(Sumo {
+                start: get("start")?,
+                load: get("load")?,
+                close: get("close")?,
+                step: get("simulation.step").or_else(|_| get("simulationStep"))?,
+                get_time: get("simulation.getTime")?,
+                get_collisions: get("simulation.getCollisions")?,
+                route_add: get("route.add")?,
+                veh_add: get("vehicle.add")?,
+                veh_ids: get("vehicle.getIDList")?,
+                veh_pos: get("vehicle.getPosition")?,
+                veh_angle: get("vehicle.getAngle")?,
+                veh_speed: get("vehicle.getSpeed")?,
+                veh_distance: get("vehicle.getDistance")?,
+                veh_set_speed: get("vehicle.setSpeed")?,
+                veh_speed_mode: get("vehicle.setSpeedMode")?,
+                veh_lc_mode: get("vehicle.setLaneChangeMode")?,
+                vtype_decel: get("vehicletype.getDecel")?,
+                per_add: get("person.add")?,
+                per_walk: get("person.appendWalkingStage")?,
+                per_ids: get("person.getIDList")?,
+                per_pos: get("person.getPosition")?,
+                per_angle: get("person.getAngle")?,
+                per_speed: get("person.getSpeed")?,
+                module: module.into_any().unbind(),
+                backend,
+            })
+        })
+    }
+
+    pub fn backend(&self) -> &Backend {
+        &self.backend
+    }
+
+    /// The sumo-gui binary shipped in the venv's `sumo` package.
+    pub fn gui_binary() -> Result<String> {
+        prepare_python()?;
+        Python::attach(|py| {
+            let sumo = py.import("sumo").map_err(|e| {
+                Error::Other(format!("{INSTALL_HINT} (import sumo: {})", py_msg(py, &e)))
+            })?;
+            let home: String = ext(py, "SUMO_HOME", sumo.getattr("SUMO_HOME"))?;
+            Ok(format!("{home}/bin/sumo-gui"))
+        })
+    }
+
+    /// Starts the simulation (first episode of this process) or reloads it with new options.
+    /// `args` are SUMO options without the binary name; `binary` is used by the first start.
+    pub fn begin(&self, binary: &str, args: &[String]) -> Result<()> {
+        Python::attach(|py| {
+            let first = !STARTED.load(Ordering::SeqCst);
+            let r = if first {
+                let mut full = vec![binary.to_string()];
+                full.extend_from_slice(args);
+                self.start.bind(py).call1((PyList::new(py, full)?,))
+            } else {
+                self.load.bind(py).call1((PyList::new(py, args)?,))
+            };
+            match r {
+                Ok(_) => {
+                    STARTED.store(true, Ordering::SeqCst);
+                    Ok(())
+                }
+                Err(e) => {
+                    // A failed load leaves no usable simulation; the next episode starts anew.
+                    STARTED.store(false, Ordering::SeqCst);
+                    let _ = self.close.bind(py).call0();
+                    Err(e)
+                }
+            }
+        })
+        .map_err(|e: PyErr| {
+            Python::attach(|py| {
+                Error::Other(format!(
+                    "SUMO could not load {}: {}",
+                    args.join(" "),
+                    py_msg(py, &e).trim()
+                ))
+            })
+        })
+    }
+
+    pub fn close(&self) {
+        if STARTED.swap(false, Ordering::SeqCst) {
+            Python::attach(|py| {
+                let _ = self.close.bind(py).call0();
+            });
+        }
+    }
+
+    pub fn step(&self) -> Result<()> {
+        Python::attach(|py| {
+            self.step
+                .bind(py)
+                .call0()
+                .map(|_| ())
+                .map_err(|e| err(py, "step", e))
+        })
+    }
+
+    pub fn time(&self) -> Result<f64> {
+        Python::attach(|py| ext(py, "getTime", self.get_time.bind(py).call0()))
+    }
+
+    pub fn route_add(&self, id: &str, edges: &[String]) -> Result<()> {
+        Python::attach(|py| {
+            self.route_add
+                .bind(py)
+                .call1((id, PyList::new(py, edges).map_err(|e| err(py, "route", e))?))
+                .map(|_| ())
+                .map_err(|e| err(py, &format!("route.add {id}"), e))
+        })
+    }
+
+    /// Inserts a vehicle now at a lane position of its route's first edge (front bumper).
+    pub fn vehicle_add(
+        &self,
+        id: &str,
+        route: &str,
+        vtype: &str,
+        depart_pos: f64,
+        depart_speed: f64,
+    ) -> Result<()> {
+        Python::attach(|py| {
+            let kw = PyDict::new(py);
+            let set = |k: &str, v: String| kw.set_item(k, v);
+            set("typeID", vtype.into())
+                .and_then(|_| set("depart", "now".into()))
+                .and_then(|_| set("departPos", format!("{depart_pos:.3}")))
+                .and_then(|_| set("departSpeed", format!("{depart_speed:.3}")))
+                .and_then(|_| set("departLane", "best".into()))
+                .and_then(|_| self.veh_add.bind(py).call((id, route), Some(&kw)))
+                .map(|_| ())
+                .map_err(|e| err(py, &format!("vehicle.add {id}"), e))
+        })
+    }
+
+    pub fn vehicle_ids(&self) -> Result<Vec<String>> {
+        Python::attach(|py| ext(py, "vehicle.getIDList", self.veh_ids.bind(py).call0()))
+    }
+
+    pub fn vehicle_pose(&self, id: &str) -> Result<RawPose> {
+        Python::attach(|py| {
+            let (x, y): (f64, f64) = ext(py, "getPosition", self.veh_pos.bind(py).call1((id,)))?;
+            let angle_deg = ext(py, "getAngle", self.veh_angle.bind(py).call1((id,)))?;
+            let speed = ext(py, "getSpeed", self.veh_speed.bind(py).call1((id,)))?;
+            Ok(RawPose {
+                x,
+                y,
+                angle_deg,
+                speed,
+            })
+        })
+    }
+
+    /// Odometer since insertion (m).
+    pub fn vehicle_distance(&self, id: &str) -> Result<f64> {
+        Python::attach(|py| ext(py, "getDistance", self.veh_distance.bind(py).call1((id,))))
+    }
+
+    pub fn vehicle_set_speed(&self, id: &str, v: f64) -> Result<()> {
+        Python::attach(|py| {
+            self.veh_set_speed
+                .bind(py)
+                .call1((id, v))
+                .map(|_| ())
+                .map_err(|e| err(py, "setSpeed", e))
+        })
+    }
+
+    /// Speed mode 0 (no safety checks) and lane-change mode 0.
+    pub fn vehicle_take_control(&self, id: &str) -> Result<()> {
+        Python::attach(|py| {
+            self.veh_speed_mode
+                .bind(py)
+                .call1((id, 0))
+                .and_then(|_| self.veh_lc_mode.bind(py).call1((id, 0)))
+                .map(|_| ())
+                .map_err(|e| err(py, "setSpeedMode", e))
+        })
+    }
+
+    pub fn vtype_decel(&self, vtype: &str) -> Result<f64> {
+        Python::attach(|py| ext(py, "getDecel", self.vtype_decel.bind(py).call1((vtype,))))
+    }
+
+    /// Adds a person now at `pos` on `edge` walking `edges` to `arrival_pos` at `speed`.
+    pub fn person_add_walk(
+        &self,
+        id: &str,
+        vtype: &str,
+        edge: &str,
+        pos: f64,
+        edges: &[String],
+        arrival_pos: f64,
+        speed: f64,
+    ) -> Result<()> {
+        Python::attach(|py| {
+            let kw = PyDict::new(py);
+            kw.set_item("depart", -3)
+                .and_then(|_| kw.set_item("typeID", vtype))
+                .and_then(|_| self.per_add.bind(py).call((id, edge, pos), Some(&kw)))
+                .and_then(|_| {
+                    let kw = PyDict::new(py);
+                    kw.set_item("arrivalPos", arrival_pos)?;
+                    kw.set_item("speed", speed)?;
+                    self.per_walk
+                        .bind(py)
+                        .call((id, PyList::new(py, edges)?), Some(&kw))
+                })
+                .map(|_| ())
+                .map_err(|e| err(py, &format!("person.add {id}"), e))
+        })
+    }
+
+    pub fn person_ids(&self) -> Result<Vec<String>> {
+        Python::attach(|py| ext(py, "person.getIDList", self.per_ids.bind(py).call0()))
+    }
+
+    pub fn person_pose(&self, id: &str) -> Result<RawPose> {
+        Python::attach(|py| {
+            let (x, y): (f64, f64) = ext(py, "getPosition", self.per_pos.bind(py).call1((id,)))?;
+            let angle_deg = ext(py, "getAngle", self.per_angle.bind(py).call1((id,)))?;
+            let speed = ext(py, "getSpeed", self.per_speed.bind(py).call1((id,)))?;
+            Ok(RawPose {
+                x,
+                y,
+                angle_deg,
+                speed,
+            })
+        })
+    }
+
+    pub fn collisions(&self) -> Result<Vec<Collision>> {
+        Python::attach(|py| {
+            let list = self
+                .get_collisions
+                .bind(py)
+                .call0()
+                .map_err(|e| err(py, "getCollisions", e))?;
+            let mut out = Vec::new();
+            for c in list.try_iter().map_err(|e| err(py, "getCollisions", e))? {
+                let c = c.map_err(|e| err(py, "getCollisions", e))?;
+                out.push(Collision {
+                    collider: ext(py, "collider", c.getattr("collider"))?,
+                    victim: ext(py, "victim", c.getattr("victim"))?,
+                    kind: ext(py, "type", c.getattr("type"))?,
+                });
+            }
+            Ok(out)
+        })
+    }
+
+    /// Any other function of the backend module, by dotted path, for tools and tests.
+    pub fn call(&self, path: &str, args: Vec<String>) -> Result<String> {
+        Python::attach(|py| {
+            let mut obj = self.module.bind(py).clone();
+            for part in path.split('.') {
+                obj = obj.getattr(part).map_err(|e| err(py, path, e))?;
+            }
+            let args = PyTuple::new(py, args).map_err(|e| err(py, path, e))?;
+            let r = obj.call1(args).map_err(|e| err(py, path, e))?;
+            Ok(r.str().map(|s| s.to_string()).unwrap_or_default())
+        })
+    }
+}

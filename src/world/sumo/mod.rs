@@ -1,0 +1,813 @@
+//! The SUMO world: the same [`World`] interface as the mirror, backed by Eclipse SUMO through
+//! libsumo (embedded Python, [`bridge`]). SUMO moves the background cars with its own models and
+//! walks the pedestrians over its crossings; this module inserts the ego and the scenario's
+//! demand with the episode's seeded random stream, drives the ego's speed every 0.1 s and reads
+//! every vehicle and person back into a [`Scene`] in the map's coordinates.
+//!
+//! Conversions (shared/reference/sumo-notes.md §3): SUMO positions are front-bumper centres and
+//! angles navigational degrees (0 = north, clockwise); the scene holds box centres and headings
+//! in radians from +x, counter-clockwise.
+
+pub mod batch;
+pub mod bridge;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
+use crate::geometry::{Vec2, unit, v2, wrap_angle};
+use crate::map::{LaneKind, Map, RouteId};
+use crate::params::Params;
+use crate::scenario::{InitialCars, InitialPedestrians, Scenario};
+use crate::scene::{Car, EgoState, EntityId, Outcome, Pedestrian, Scene};
+use crate::seed::{Stream, rng, splitmix64};
+
+use super::World;
+pub use bridge::{Backend, INSTALL_HINT, Sumo};
+
+/// How a SUMO world is run: which configuration, which optional SUMO outputs, GUI or not.
+#[derive(Debug, Clone, Default)]
+pub struct SumoOptions {
+    /// The `.sumocfg`; default `sumo/scenario_<name>.sumocfg` of the scenario.
+    pub config: Option<PathBuf>,
+    /// SUMO's floating-car-data output (`--fcd-output`).
+    pub fcd: Option<PathBuf>,
+    /// SUMO's collision output (`--collision-output`).
+    pub collisions: Option<PathBuf>,
+    /// Watch in sumo-gui (through traci; libsumo has no GUI).
+    pub gui: bool,
+    /// Delay between GUI steps (ms).
+    pub gui_delay_ms: u32,
+}
+
+/// The project's SUMO configuration directory.
+pub fn sumo_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("sumo")
+}
+
+/// The scenario's default configuration.
+pub fn scenario_config(name: &str) -> PathBuf {
+    sumo_dir().join(format!("scenario_{name}.sumocfg"))
+}
+
+/// Counters a run of the SUMO world keeps (diagnostics and the benchmark).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SumoStats {
+    pub episodes: u64,
+    pub steps: u64,
+    /// Steps where SUMO's collision report and the oriented-box test disagreed.
+    pub collision_disagreements: u64,
+    /// Collisions SUMO reported (ego involved), and collisions our box test found.
+    pub sumo_collisions: u64,
+    pub box_collisions: u64,
+    /// Vehicles SUMO refused to insert (e.g. not enough room to brake).
+    pub insert_failures: u64,
+    /// Initial cars the mirror would place inside the junction, which SUMO cannot.
+    pub skipped_in_junction: u64,
+    /// Time in `load` (reset), in `simulation.step`, reading the state, and in other SUMO calls.
+    pub load_time: Duration,
+    pub step_time: Duration,
+    pub read_time: Duration,
+    pub control_time: Duration,
+}
+
+/// A pedestrian's end of a crossing: the sidewalk edge there and the junction-side position.
+#[derive(Debug, Clone)]
+struct CrossingEnd {
+    edge: String,
+    /// Lane position of the sidewalk's junction end.
+    junction_pos: f64,
+    /// +1 when the lane position grows away from the junction.
+    away: f64,
+}
+
+#[derive(Debug, Clone)]
+struct CarInfo {
+    id: EntityId,
+    route: RouteId,
+}
+
+pub struct SumoWorld {
+    map: Arc<Map>,
+    params: Params,
+    scenario: Scenario,
+    opts: SumoOptions,
+    sumo: Sumo,
+    binary: String,
+    rng: ChaCha8Rng,
+    scene: Scene,
+    outcome: Outcome,
+    next_id: EntityId,
+    cars: HashMap<String, CarInfo>,
+    persons: HashMap<String, EntityId>,
+    /// Cars added since the last step (checked for refused insertions).
+    pending: Vec<String>,
+    /// Per crossing: the ends at path s = 0 and s = length.
+    ends: Vec<[CrossingEnd; 2]>,
+    car_decel: f64,
+    ego_s0: f64,
+    last_sumo_collision: bool,
+    stats: SumoStats,
+    /// Print collision disagreements to stderr.
+    pub log_disagreements: bool,
+}
+
+/// Centre of a box from SUMO's front point and navigational angle; returns (centre, heading).
+pub fn sumo_to_scene(x: f64, y: f64, angle_deg: f64, length: f64) -> (Vec2, f64) {
+    let heading = wrap_angle((90.0 - angle_deg).to_radians());
+    (v2(x, y) - unit(heading) * (length / 2.0), heading)
+}
+
+impl SumoWorld {
+    /// Opens SUMO (libsumo, or traci + sumo-gui with `opts.gui`). Fails with the install
+    /// command when SUMO is missing.
+    pub fn new(
+        map: Arc<Map>,
+        params: Params,
+        scenario: Scenario,
+        opts: SumoOptions,
+    ) -> Result<Self> {
+        let (backend, binary) = if opts.gui {
+            if std::env::var_os("DISPLAY").is_none()
+                && std::env::var_os("WAYLAND_DISPLAY").is_none()
+            {
+                return Err(Error::Other(
+                    "--gui needs a display (DISPLAY is not set); run headless and look at --fcd FILE instead"
+                        .into(),
+                ));
+            }
+            (Backend::Gui, Sumo::gui_binary()?)
+        } else {
+            (Backend::Libsumo, "sumo".to_string())
+        };
+        let sumo = Sumo::open(backend)?;
+        let ends = Self::crossing_ends(&map)?;
+        let ego_s0 = map.ego().stop_line_s - map.vtypes.ego.length / 2.0;
+        let ego = Self::ego_state(&map, ego_s0);
+        Ok(SumoWorld {
+            scene: Scene {
+                step: 0,
+                ego,
+                cars: vec![],
+                pedestrians: vec![],
+                obstacles: vec![],
+            },
+            map,
+            params,
+            scenario,
+            opts,
+            sumo,
+            binary,
+            rng: rng(0, Stream::World),
+            outcome: Outcome::Running,
+            next_id: 1,
+            cars: HashMap::new(),
+            persons: HashMap::new(),
+            pending: vec![],
+            ends,
+            car_decel: 4.5,
+            ego_s0,
+            last_sumo_collision: false,
+            stats: SumoStats::default(),
+            log_disagreements: true,
+        })
+    }
+
+    fn ego_state(map: &Map, s: f64) -> EgoState {
+        let (pos, heading) = map.ego().pose(s);
+        EgoState {
+            s,
+            speed: 0.0,
+            pos,
+            heading,
+        }
+    }
+
+    pub fn stats(&self) -> &SumoStats {
+        &self.stats
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// Switches the scenario used by the next reset (a worker serves several).
+    pub fn set_scenario(&mut self, scenario: Scenario) {
+        self.scenario = scenario;
+    }
+
+    pub fn sumo(&self) -> &Sumo {
+        &self.sumo
+    }
+
+    /// Whether SUMO itself reported a collision involving the ego in the last step.
+    pub fn sumo_reported_collision(&self) -> bool {
+        self.last_sumo_collision
+    }
+
+    /// The configuration the next reset loads.
+    pub fn config_path(&self) -> PathBuf {
+        self.opts
+            .config
+            .clone()
+            .unwrap_or_else(|| scenario_config(self.scenario.name))
+    }
+
+    /// The sidewalk edges at both ends of each crossing path, from the map's lanes.
+    fn crossing_ends(map: &Map) -> Result<Vec<[CrossingEnd; 2]>> {
+        let c = map.junction.center;
+        let sidewalks: Vec<(String, Vec2, f64, f64)> = map
+            .lanes
+            .iter()
+            .filter(|l| l.kind == LaneKind::Sidewalk)
+            .map(|l| {
+                let pts = l.shape.points();
+                let (first, last) = (pts[0], pts[pts.len() - 1]);
+                if (first - c).norm() <= (last - c).norm() {
+                    (l.edge.clone(), first, 0.0, 1.0)
+                } else {
+                    (l.edge.clone(), last, l.length, -1.0)
+                }
+            })
+            .collect();
+        map.crossings
+            .iter()
+            .map(|cr| {
+                let end = |p: Vec2| -> Result<CrossingEnd> {
+                    sidewalks
+                        .iter()
+                        .min_by(|a, b| (a.1 - p).norm().total_cmp(&(b.1 - p).norm()))
+                        .map(|(edge, _, pos, away)| CrossingEnd {
+                            edge: edge.clone(),
+                            junction_pos: *pos,
+                            away: *away,
+                        })
+                        .ok_or_else(|| Error::Other("the network has no sidewalks".into()))
+                };
+                Ok([
+                    end(cr.path.point_at(0.0))?,
+                    end(cr.path.point_at(cr.path.length()))?,
+                ])
+            })
+            .collect()
+    }
+
+    fn sumo_seed(seed: u64) -> u64 {
+        splitmix64(seed ^ 0x5375_6d6f) % 2_147_483_647
+    }
+
+    /// SUMO's own error messages for a configuration libsumo refused (its exception only says
+    /// "Process Error"): the same options given to the sumo binary, which prints them.
+    fn diagnose(args: &[String]) -> String {
+        let sumo = bridge::venv_dir().join("bin/sumo");
+        let Ok(out) = std::process::Command::new(&sumo)
+            .args(args)
+            .args(["--end", "0"])
+            .output()
+        else {
+            return String::new();
+        };
+        String::from_utf8_lossy(&out.stderr)
+            .lines()
+            .chain(String::from_utf8_lossy(&out.stdout).lines())
+            .filter(|l| l.starts_with("Error"))
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+
+    fn load_args(&self, seed: u64) -> Vec<String> {
+        let mut a = vec![
+            "-c".to_string(),
+            self.config_path().display().to_string(),
+            "--seed".into(),
+            Self::sumo_seed(seed).to_string(),
+            "--no-step-log".into(),
+            "true".into(),
+            "--duration-log.disable".into(),
+            "true".into(),
+        ];
+        if let Some(f) = &self.opts.fcd {
+            a.extend(["--fcd-output".into(), f.display().to_string()]);
+        }
+        if let Some(f) = &self.opts.collisions {
+            a.extend(["--collision-output".into(), f.display().to_string()]);
+        }
+        if self.opts.gui {
+            a.extend([
+                "--start".into(),
+                "true".into(),
+                "--quit-on-end".into(),
+                "true".into(),
+                "--delay".into(),
+                self.opts.gui_delay_ms.to_string(),
+            ]);
+        }
+        a
+    }
+
+    /// Largest speed at which SUMO accepts a car `gap` metres before a junction it may have to
+    /// stop at (brake gap v²/2b plus one step of travel, measured against SUMO's insertion check).
+    fn insert_speed_limit(&self, gap: f64) -> f64 {
+        let (b, dt) = (self.car_decel, self.params.dt);
+        let gap = (gap - 0.1).max(0.0);
+        0.98 * b * (-dt + (dt * dt + 2.0 * gap / b).sqrt())
+    }
+
+    fn new_id(&mut self) -> EntityId {
+        let id = self.next_id;
+        self.next_id += 1;
+        id
+    }
+
+    /// Whether a car may be placed at (route, s): the mirror's room rule.
+    fn has_room(&self, route: RouteId, s: f64, placed: &[Vec2]) -> bool {
+        let (p, _) = self.map.routes[route].pose(s);
+        let clearance = self.map.vtypes.car.length + self.params.spawn_gap;
+        (self.scene.ego.pos - p).norm() > clearance
+            && self
+                .scene
+                .cars
+                .iter()
+                .map(|c| c.pos)
+                .chain(placed.iter().copied())
+                .all(|q| (q - p).norm() > clearance)
+    }
+
+    /// Inserts a car whose centre is at `s` along `route`, with speed `v`.
+    fn add_car(&mut self, route: RouteId, s: f64, v: f64) -> Result<bool> {
+        let map = self.map.clone();
+        let r = &map.routes[route];
+        let half = map.vtypes.car.length / 2.0;
+        let first_len = map.lanes[r.lanes[0]].length;
+        let last = r.lanes.len() - 1;
+        let exit_start = r.lane_start[last];
+        let front = s + half;
+        let (sumo_route, pos, speed) = if front <= first_len + half {
+            // On the approach lane (a front beyond the stop line is put on it).
+            let pos = front.min(first_len);
+            let vmax = self.insert_speed_limit(first_len - pos);
+            (r.id.clone(), pos, v.min(vmax))
+        } else if s - half >= exit_start {
+            (format!("{}__exit", r.id), front - exit_start, v)
+        } else {
+            // SUMO cannot insert a vehicle on a junction's internal lane.
+            self.stats.skipped_in_junction += 1;
+            return Ok(false);
+        };
+        let id = self.new_id();
+        let vid = format!("c{id}");
+        let t = Instant::now();
+        self.sumo
+            .vehicle_add(&vid, &sumo_route, "car", pos, speed)?;
+        self.stats.control_time += t.elapsed();
+        self.cars.insert(vid.clone(), CarInfo { id, route });
+        self.pending.push(vid);
+        Ok(true)
+    }
+
+    /// The mirror's pedestrian draws (crossing, direction, position, speed, lateral offset), then
+    /// a SUMO person on that crossing walking to the far sidewalk.
+    fn spawn_pedestrian(&mut self, anywhere: bool) -> Result<()> {
+        let map = self.map.clone();
+        let k = self.rng.random_range(0..map.crossings.len());
+        let dir = if self.rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        let cr = &map.crossings[k];
+        let len = cr.path.length();
+        let s = if anywhere {
+            self.rng.random_range(0.0..=len)
+        } else if dir > 0.0 {
+            0.0
+        } else {
+            len
+        };
+        let _spawn_speed = self
+            .rng
+            .random_range(0.0..=self.params.pedestrian.v_spawn_max);
+        let half = (cr.width / 2.0 - self.params.pedestrian.lateral_margin).max(0.0);
+        if half > 0.0 {
+            // Drawn to keep the mirror's random sequence; SUMO's striping model picks the stripe.
+            let _t: f64 = self.rng.random_range(-half..=half);
+        }
+        let (from, to) = if dir > 0.0 {
+            (self.ends[k][0].clone(), self.ends[k][1].clone())
+        } else {
+            (self.ends[k][1].clone(), self.ends[k][0].clone())
+        };
+        let arrival = to.junction_pos + to.away * 1.0;
+        let id = self.new_id();
+        let pid = format!("p{id}");
+        let lane = &map.lanes[cr.lane];
+        let on_road = s > cr.road_start && s < cr.road_end;
+        let t = Instant::now();
+        let res = if anywhere && on_road && dir > 0.0 {
+            // Already on the crossing: start there. (SUMO walks a person placed on a crossing
+            // along the crossing's direction only, which is the map path's direction.)
+            let pos = (s - cr.road_start).clamp(0.0, lane.length);
+            self.sumo.person_add_walk(
+                &pid,
+                "ped",
+                &lane.edge,
+                pos,
+                &[lane.edge.clone(), to.edge.clone()],
+                arrival,
+                self.params.pedestrian.v_walk,
+            )
+        } else {
+            // Still to cross (a person on the road walking against the crossing's direction
+            // starts at its kerb, see above).
+            let ahead = !anywhere
+                || if dir > 0.0 {
+                    s < cr.road_end
+                } else {
+                    s > cr.road_start
+                };
+            if !ahead {
+                // Past the road and walking away: the mirror drops it within a second.
+                self.stats.control_time += t.elapsed();
+                return Ok(());
+            }
+            self.sumo.person_add_walk(
+                &pid,
+                "ped",
+                &from.edge,
+                from.junction_pos + from.away * 0.5,
+                &[from.edge.clone(), to.edge.clone()],
+                arrival,
+                self.params.pedestrian.v_walk,
+            )
+        };
+        self.stats.control_time += t.elapsed();
+        res?;
+        self.persons.insert(pid, id);
+        Ok(())
+    }
+
+    fn spawn_car_at_entry(&mut self) -> Result<()> {
+        let routes = self.map.car_routes.clone();
+        let r = routes[self.rng.random_range(0..routes.len())];
+        let (lo, hi) = self.scenario.birth_speeds;
+        let v = f64::from(self.rng.random_range(lo..=hi));
+        let s = self.map.routes[r].window_entry_s;
+        if self.has_room(r, s, &[]) {
+            self.add_car(r, s, v)?;
+        }
+        Ok(())
+    }
+
+    /// The mirror's initial scene, with the same random draws.
+    fn initial_scene(&mut self) -> Result<()> {
+        match self.scenario.initial_cars.clone() {
+            InitialCars::None => {}
+            InitialCars::One { routes, speeds } => {
+                let id = routes[self.rng.random_range(0..routes.len())];
+                let r = self.map.route_by_id(id).ok_or_else(|| {
+                    Error::Other(format!("scenario route {id} is not in the route file"))
+                })?;
+                let route = &self.map.routes[r];
+                let span = (route.stop_line_s - route.window_entry_s).floor() as u32;
+                let s = route.window_entry_s + f64::from(self.rng.random_range(0..=span));
+                let v = f64::from(self.rng.random_range(speeds.0..=speeds.1));
+                self.add_car(r, s, v)?;
+            }
+            InitialCars::Random => {
+                let mut placed: Vec<Vec2> = Vec::new();
+                for _ in 0..self.scenario.max_cars {
+                    if !self.rng.random_bool(self.scenario.car_birth) {
+                        continue;
+                    }
+                    let routes = &self.map.car_routes;
+                    let r = routes[self.rng.random_range(0..routes.len())];
+                    let route = &self.map.routes[r];
+                    let steps = ((route.window_exit_s - route.window_entry_s) / 0.5).floor() as u32;
+                    let s =
+                        route.window_entry_s + 0.5 * f64::from(self.rng.random_range(0..=steps));
+                    let (lo, hi) = self.scenario.birth_speeds;
+                    let v = f64::from(self.rng.random_range(lo..=hi));
+                    if self.has_room(r, s, &placed) && self.add_car(r, s, v)? {
+                        placed.push(self.map.routes[r].pose(s).0);
+                    }
+                }
+            }
+        }
+        match self.scenario.initial_pedestrians {
+            InitialPedestrians::None => {}
+            InitialPedestrians::One => self.spawn_pedestrian(true)?,
+            InitialPedestrians::Random => {
+                for _ in 0..self.scenario.max_pedestrians {
+                    if self.rng.random_bool(self.scenario.pedestrian_birth) {
+                        self.spawn_pedestrian(true)?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Advances SUMO one step and reads the scene back.
+    fn sumo_step(&mut self) -> Result<()> {
+        let t = Instant::now();
+        self.sumo.step()?;
+        self.stats.step_time += t.elapsed();
+        self.stats.steps += 1;
+        self.read_scene()
+    }
+
+    fn read_scene(&mut self) -> Result<()> {
+        let t = Instant::now();
+        let map = self.map.clone();
+        let ids = self.sumo.vehicle_ids()?;
+        let mut present: Vec<(EntityId, Car)> = Vec::with_capacity(ids.len());
+        let mut ego_seen = false;
+        let car_len = map.vtypes.car.length;
+        for vid in &ids {
+            if vid == "ego" {
+                let p = self.sumo.vehicle_pose(vid)?;
+                let d = self.sumo.vehicle_distance(vid)?;
+                let (pos, heading) = sumo_to_scene(p.x, p.y, p.angle_deg, map.vtypes.ego.length);
+                self.scene.ego = EgoState {
+                    s: self.ego_s0 + d,
+                    speed: p.speed,
+                    pos,
+                    heading,
+                };
+                ego_seen = true;
+                continue;
+            }
+            let Some(info) = self.cars.get(vid) else {
+                continue;
+            };
+            let p = self.sumo.vehicle_pose(vid)?;
+            let (pos, heading) = sumo_to_scene(p.x, p.y, p.angle_deg, car_len);
+            let route = &map.routes[info.route];
+            let s = route.path.project(pos).s;
+            // The mirror's window: a car leaves once its rear passes the window's end.
+            if s - car_len / 2.0 > route.window_exit_s {
+                continue;
+            }
+            present.push((
+                info.id,
+                Car {
+                    id: info.id,
+                    pos,
+                    heading,
+                    speed: p.speed,
+                    route: Some((info.route, s)),
+                },
+            ));
+        }
+        if !ego_seen {
+            return Err(Error::Other(format!(
+                "SUMO lost the ego at t = {:.1} s (it left the network or was removed)",
+                self.sumo.time().unwrap_or(f64::NAN)
+            )));
+        }
+        // Cars that SUMO refused to insert, or that left the network, are forgotten.
+        for vid in std::mem::take(&mut self.pending) {
+            if !ids.contains(&vid) {
+                self.stats.insert_failures += 1;
+                self.cars.remove(&vid);
+            }
+        }
+        if self.cars.len() > 64 {
+            self.cars.retain(|k, _| ids.contains(k));
+        }
+        present.sort_by_key(|(id, _)| *id);
+        self.scene.cars = present.into_iter().map(|(_, c)| c).collect();
+
+        let pids = self.sumo.person_ids()?;
+        let ped_len = map.vtypes.ped.length;
+        let mut peds = Vec::with_capacity(pids.len());
+        for pid in &pids {
+            let Some(&id) = self.persons.get(pid) else {
+                continue;
+            };
+            let p = self.sumo.person_pose(pid)?;
+            let (pos, heading) = sumo_to_scene(p.x, p.y, p.angle_deg, ped_len);
+            let on = map
+                .match_crossing(pos, heading)
+                .map(|m| crate::scene::OnCrossing {
+                    crossing: m.crossing,
+                    s: m.s,
+                    t: m.t,
+                    dir: m.dir,
+                });
+            peds.push(Pedestrian {
+                id,
+                pos,
+                heading,
+                speed: p.speed,
+                on,
+            });
+        }
+        self.persons.retain(|k, _| pids.contains(k));
+        peds.sort_by_key(|p| p.id);
+        self.scene.pedestrians = peds;
+        self.stats.read_time += t.elapsed();
+        Ok(())
+    }
+
+    fn evaluate_outcome(&mut self) -> Result<Outcome> {
+        let t = Instant::now();
+        let sumo_hit = self
+            .sumo
+            .collisions()?
+            .iter()
+            .any(|c| c.collider == "ego" || c.victim == "ego");
+        self.stats.control_time += t.elapsed();
+        let box_hit = self.scene.ego_collides(&self.map);
+        self.last_sumo_collision = sumo_hit;
+        self.stats.sumo_collisions += u64::from(sumo_hit);
+        self.stats.box_collisions += u64::from(box_hit);
+        if sumo_hit != box_hit {
+            self.stats.collision_disagreements += 1;
+            if self.log_disagreements {
+                eprintln!(
+                    "sumo: collision disagreement at step {} (SUMO {}, box test {}), ego at ({:.2}, {:.2})",
+                    self.scene.step,
+                    if sumo_hit { "collision" } else { "none" },
+                    if box_hit { "overlap" } else { "none" },
+                    self.scene.ego.pos.x,
+                    self.scene.ego.pos.y
+                );
+            }
+        }
+        Ok(if sumo_hit || box_hit {
+            Outcome::Collision
+        } else if self.scene.ego.s >= self.map.ego().window_exit_s {
+            Outcome::Goal
+        } else if self.scene.step >= self.params.max_steps {
+            Outcome::Timeout
+        } else {
+            Outcome::Running
+        })
+    }
+
+    /// Adds a pedestrian at the kerb of crossing `crossing` walking over it (`dir` +1 along the
+    /// map's crossing path, -1 against it). For scripted tests.
+    pub fn add_pedestrian(&mut self, crossing: usize, dir: f64) -> Result<EntityId> {
+        let k = crossing;
+        if k >= self.ends.len() {
+            return Err(Error::InvalidArgument(format!("no crossing {k}")));
+        }
+        let (from, to) = if dir > 0.0 {
+            (self.ends[k][0].clone(), self.ends[k][1].clone())
+        } else {
+            (self.ends[k][1].clone(), self.ends[k][0].clone())
+        };
+        let id = self.new_id();
+        let pid = format!("p{id}");
+        self.sumo.person_add_walk(
+            &pid,
+            "ped",
+            &from.edge,
+            from.junction_pos + from.away * 0.5,
+            &[from.edge.clone(), to.edge.clone()],
+            to.junction_pos + to.away,
+            self.params.pedestrian.v_walk,
+        )?;
+        self.persons.insert(pid, id);
+        Ok(id)
+    }
+
+    /// One step with the given ego acceleration, also past the end of the episode (the outcome
+    /// of the step is returned; [`World::outcome`] keeps the episode's). For diagnostics.
+    pub fn advance(&mut self, ego_accel: f64) -> Result<Outcome> {
+        let v =
+            (self.scene.ego.speed + ego_accel * self.params.dt).clamp(0.0, self.params.speed_limit);
+        let t = Instant::now();
+        self.sumo.vehicle_set_speed("ego", v)?;
+        self.stats.control_time += t.elapsed();
+        if self.scene.cars.len() < self.scenario.max_cars
+            && self.rng.random_bool(self.scenario.car_birth)
+        {
+            self.spawn_car_at_entry()?;
+        }
+        if self.scene.pedestrians.len() < self.scenario.max_pedestrians
+            && self.rng.random_bool(self.scenario.pedestrian_birth)
+        {
+            self.spawn_pedestrian(false)?;
+        }
+        self.sumo_step()?;
+        self.scene.step += 1;
+        self.evaluate_outcome()
+    }
+}
+
+impl World for SumoWorld {
+    fn reset(&mut self, seed: u64) -> Result<()> {
+        let cfg = self.config_path();
+        if !cfg.is_file() {
+            return Err(Error::Other(format!(
+                "SUMO configuration {} does not exist",
+                cfg.display()
+            )));
+        }
+        let t = Instant::now();
+        let args = self.load_args(seed);
+        self.sumo.begin(&self.binary, &args).map_err(|e| {
+            let log = Self::diagnose(&args);
+            Error::Other(if log.is_empty() {
+                format!(
+                    "SUMO could not load the configuration {}: {e}",
+                    cfg.display()
+                )
+            } else {
+                format!(
+                    "SUMO could not load the configuration {}: {log}",
+                    cfg.display()
+                )
+            })
+        })?;
+        self.stats.load_time += t.elapsed();
+        self.stats.episodes += 1;
+        self.car_decel = self.sumo.vtype_decel("car")?;
+        let map = self.map.clone();
+        for &r in &map.car_routes {
+            let route = &map.routes[r];
+            let exit_edge = map.lanes[*route.lanes.last().unwrap()].edge.clone();
+            self.sumo
+                .route_add(&format!("{}__exit", route.id), &[exit_edge])?;
+        }
+        self.rng = rng(seed, Stream::World);
+        self.next_id = 1;
+        self.cars.clear();
+        self.persons.clear();
+        self.pending.clear();
+        self.scene = Scene {
+            step: 0,
+            ego: Self::ego_state(&map, self.ego_s0),
+            cars: vec![],
+            pedestrians: vec![],
+            obstacles: vec![],
+        };
+        let ego = map.ego();
+        let first_lane_pos = ego.stop_line_s - ego.lane_start[0];
+        self.sumo
+            .vehicle_add("ego", &ego.id, "ego", first_lane_pos, 0.0)?;
+        self.initial_scene()?;
+        self.sumo_step()?;
+        self.sumo.vehicle_take_control("ego")?;
+        self.scene.step = 0;
+        self.outcome = self.evaluate_outcome()?;
+        Ok(())
+    }
+
+    fn step(&mut self, ego_accel: f64) -> Result<Outcome> {
+        if self.outcome.is_terminal() {
+            return Ok(self.outcome);
+        }
+        self.outcome = self.advance(ego_accel)?;
+        Ok(self.outcome)
+    }
+
+    fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    fn outcome(&self) -> Outcome {
+        self.outcome
+    }
+
+    fn map(&self) -> &Map {
+        &self.map
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sumo_pose_conversion() {
+        // Heading north (angle 0): the centre is half a length south of the front.
+        let (c, h) = sumo_to_scene(1.5, -7.0, 0.0, 4.0);
+        assert!((c - v2(1.5, -9.0)).norm() < 1e-12);
+        assert!((h - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        // Heading west (270): centre east of the front, heading pi.
+        let (c, h) = sumo_to_scene(-10.0, 1.5, 270.0, 4.0);
+        assert!((c - v2(-8.0, 1.5)).norm() < 1e-9);
+        assert!((h.abs() - std::f64::consts::PI).abs() < 1e-12);
+    }
+}
+#[cfg(test)]
+mod ends_tests {
+    use super::*;
+    #[test]
+    fn crossing_ends_are_the_adjacent_sidewalks() {
+        let map = Map::load_default().unwrap();
+        let ends = SumoWorld::crossing_ends(&map).unwrap();
+        for (k, e) in ends.iter().enumerate() {
+            eprintln!("{} {:?}", map.crossings[k].id, e);
+        }
+        let names: Vec<[&str; 2]> = ends
+            .iter()
+            .map(|e| [e[0].edge.as_str(), e[1].edge.as_str()])
+            .collect();
+        assert_eq!(names, vec![["C2E", "E2C"], ["C2S", "S2C"], ["C2W", "W2C"]]);
+    }
+}

@@ -1,0 +1,375 @@
+//! The SUMO world with real SUMO (the pinned wheels in .venv, installed by scripts/setup-sumo.sh;
+//! CI must have them). libsumo holds one simulation per process, so the in-process tests take
+//! a lock; the batch tests run the binary.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use safeturn::map::Map;
+use safeturn::params::Params;
+use safeturn::scenario::{InitialCars, InitialPedestrians, Scenario};
+use safeturn::scene::Outcome;
+use safeturn::world::sumo::{SumoOptions, SumoWorld};
+use safeturn::world::{MirrorWorld, World};
+
+static SUMO: Mutex<()> = Mutex::new(());
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Whether the pinned SUMO is installed; under CI it must be.
+fn sumo_installed() -> bool {
+    let ok = Command::new(root().join(".venv/bin/python"))
+        .args(["-c", "import libsumo, sumo"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if ok {
+        return true;
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "SUMO is not installed in .venv: run scripts/setup-sumo.sh (CI must install it)"
+    );
+    eprintln!("skipped: SUMO not installed here; run scripts/setup-sumo.sh");
+    false
+}
+
+fn lock() -> MutexGuard<'static, ()> {
+    SUMO.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Scenario a without its car: nobody but the ego (and what a test adds).
+fn empty() -> Scenario {
+    Scenario {
+        max_cars: 0,
+        max_pedestrians: 0,
+        initial_cars: InitialCars::None,
+        initial_pedestrians: InitialPedestrians::None,
+        ..Scenario::get("a").unwrap()
+    }
+}
+
+fn world(sc: Scenario, opts: SumoOptions) -> SumoWorld {
+    let map = Arc::new(Map::load_default().unwrap());
+    SumoWorld::new(map, Params::default(), sc, opts).unwrap()
+}
+
+fn bin() -> &'static str {
+    env!("CARGO_BIN_EXE_safeturn")
+}
+
+#[test]
+fn missing_sumo_names_the_install_command() {
+    let out = Command::new(bin())
+        .args(["run", "--world", "sumo", "--scenario", "a"])
+        .env("SAFETURN_VENV", "/nonexistent/venv")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("SUMO is not installed: run scripts/setup-sumo.sh"),
+        "{err}"
+    );
+}
+
+#[test]
+fn scripted_ego_into_a_pedestrian_on_the_crossing_is_a_collision() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    let mut w = world(empty(), SumoOptions::default());
+    w.reset(7).unwrap();
+    let map = Map::load_default().unwrap();
+    // The south crossing, walked from the east kerb to the west one: past the ego's front.
+    let c1 = map.crossing_by_id("C_c1").unwrap();
+    w.add_pedestrian(c1, -1.0).unwrap();
+    let mut go = false;
+    let mut sumo_reported = false;
+    for _ in 0..200 {
+        // Wait until the pedestrian is about to pass in front of the ego, then drive into it.
+        go |= w
+            .scene()
+            .pedestrians
+            .iter()
+            .any(|p| p.pos.x < 3.5 && p.pos.y > -7.5);
+        let o = w.step(if go { 2.0 } else { 0.0 }).unwrap();
+        sumo_reported |= w.sumo_reported_collision();
+        if o.is_terminal() {
+            break;
+        }
+    }
+    assert!(go, "the pedestrian never reached the crossing");
+    assert_eq!(w.outcome(), Outcome::Collision);
+    // Our box test may find the overlap a step or two before SUMO's own check: drive on.
+    for _ in 0..5 {
+        if sumo_reported {
+            break;
+        }
+        w.advance(2.0).unwrap();
+        sumo_reported |= w.sumo_reported_collision();
+    }
+    assert!(sumo_reported, "SUMO did not report the collision");
+    assert!(w.stats().sumo_collisions >= 1);
+}
+
+/// Ego at +2 m/s² for `accel_steps`, then holding its speed.
+fn scripted_goal(w: &mut dyn World, accel_steps: u32) -> (u32, Vec<f64>) {
+    w.reset(3).unwrap();
+    let mut s = vec![w.scene().ego.s];
+    while !w.outcome().is_terminal() {
+        let a = if w.scene().step < accel_steps {
+            2.0
+        } else {
+            0.0
+        };
+        w.step(a).unwrap();
+        s.push(w.scene().ego.s);
+    }
+    assert_eq!(w.outcome(), Outcome::Goal);
+    (w.scene().step, s)
+}
+
+#[test]
+fn empty_scenario_goal_in_the_same_steps_as_the_mirror() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    let map = Arc::new(Map::load_default().unwrap());
+    for accel_steps in [20, 35] {
+        let mut sw = world(empty(), SumoOptions::default());
+        let mut mw = MirrorWorld::new(map.clone(), Params::default(), empty());
+        let (ns, ss) = scripted_goal(&mut sw, accel_steps);
+        let (nm, sm) = scripted_goal(&mut mw, accel_steps);
+        assert!(ns.abs_diff(nm) <= 1, "SUMO {ns} steps, mirror {nm}");
+        for (k, (a, b)) in ss.iter().zip(&sm).enumerate() {
+            assert!((a - b).abs() < 1e-6, "step {k}: SUMO s {a}, mirror s {b}");
+        }
+    }
+}
+
+fn trajectory(w: &mut SumoWorld, seed: u64) -> Vec<(u32, u32, [f64; 4])> {
+    use safeturn::policy::PolicyKind;
+    let params = Params::default();
+    let mut pol = PolicyKind::RuleBased.build();
+    let mut out = Vec::new();
+    safeturn::eval::run_episode(w, pol.as_mut(), &params, seed, |scene, a| {
+        let e = &scene.ego;
+        out.push((scene.step, 0, [e.pos.x, e.pos.y, e.speed, a as f64]));
+        for c in &scene.cars {
+            out.push((scene.step, c.id, [c.pos.x, c.pos.y, c.heading, c.speed]));
+        }
+        for p in &scene.pedestrians {
+            out.push((scene.step, p.id, [p.pos.x, p.pos.y, p.heading, p.speed]));
+        }
+    })
+    .unwrap();
+    out
+}
+
+#[test]
+fn same_seed_gives_identical_trajectories() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    let mut w = world(Scenario::get("e").unwrap(), SumoOptions::default());
+    let a = trajectory(&mut w, 11);
+    let other = trajectory(&mut w, 12);
+    let b = trajectory(&mut w, 11);
+    assert!(a.len() > 100, "too short to mean anything: {}", a.len());
+    assert!(
+        a.iter().any(|r| r.1 != 0),
+        "scenario e put nobody beside the ego"
+    );
+    assert_eq!(a, b);
+    assert_ne!(a, other);
+}
+
+#[test]
+fn broken_sumocfg_is_a_clear_error() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("broken.sumocfg");
+    std::fs::write(
+        &cfg,
+        "<configuration><input><net-file value=\"no_such.net.xml\"/></input></configuration>\n",
+    )
+    .unwrap();
+    let mut w = world(
+        empty(),
+        SumoOptions {
+            config: Some(cfg.clone()),
+            ..SumoOptions::default()
+        },
+    );
+    let e = w.reset(1).unwrap_err().to_string();
+    assert!(e.contains("broken.sumocfg"), "{e}");
+    assert!(e.contains("no_such.net.xml"), "{e}");
+    // A missing file is named too.
+    let mut w = world(
+        empty(),
+        SumoOptions {
+            config: Some(dir.path().join("absent.sumocfg")),
+            ..SumoOptions::default()
+        },
+    );
+    let e = w.reset(1).unwrap_err().to_string();
+    assert!(
+        e.contains("absent.sumocfg") && e.contains("does not exist"),
+        "{e}"
+    );
+    // SUMO is usable again afterwards.
+    let mut w = world(empty(), SumoOptions::default());
+    w.reset(1).unwrap();
+    w.step(2.0).unwrap();
+}
+
+fn episodes(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+/// (episode, outcome, steps) sorted by episode.
+fn outcomes(path: &Path) -> Vec<(u64, String, u64)> {
+    let mut v: Vec<_> = episodes(path)
+        .iter()
+        .map(|r| {
+            (
+                r["episode"].as_u64().unwrap(),
+                r["outcome"].as_str().unwrap().to_string(),
+                r["steps"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+fn eval_cmd(out: &Path, workers: u32, n: u32) -> Command {
+    let mut c = Command::new(bin());
+    c.args(["eval", "--world", "sumo", "--scenario", "d", "--episodes"])
+        .arg(n.to_string())
+        .args(["--seed", "5", "--workers"])
+        .arg(workers.to_string())
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    c
+}
+
+/// Child processes of `pid` (children of any of its threads).
+fn children(pid: u32) -> Vec<u32> {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return vec![];
+    };
+    tasks
+        .flatten()
+        .flat_map(|t| {
+            std::fs::read_to_string(t.path().join("children"))
+                .unwrap_or_default()
+                .split_whitespace()
+                .filter_map(|s| s.parse().ok())
+                .collect::<Vec<u32>>()
+        })
+        .collect()
+}
+
+#[test]
+fn killing_a_worker_mid_batch_loses_no_episode_and_workers_do_not_change_results() {
+    if !sumo_installed() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let n = 16;
+    let reference = dir.path().join("one.json");
+    assert!(eval_cmd(&reference, 1, n).status().unwrap().success());
+    let ref_eps = outcomes(&dir.path().join("one.episodes.jsonl"));
+    assert_eq!(ref_eps.len(), n as usize);
+
+    let out = dir.path().join("two.json");
+    let jsonl = dir.path().join("two.episodes.jsonl");
+    let mut parent = eval_cmd(&out, 2, n).spawn().unwrap();
+    let start = Instant::now();
+    let mut killed = None;
+    while start.elapsed() < Duration::from_secs(60) {
+        if episodes(&jsonl).len() >= 4 {
+            if let Some(&w) = children(parent.id()).first() {
+                let _ = Command::new("kill").arg("-9").arg(w.to_string()).status();
+                killed = Some(w);
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let status = parent.wait().unwrap();
+    assert!(status.success());
+    assert!(killed.is_some(), "no worker was killed");
+    let eps = outcomes(&jsonl);
+    assert_eq!(eps, ref_eps, "results differ from the one-worker run");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(summary[0]["failed"], 0);
+    assert_eq!(summary[0]["episodes"], n);
+    assert_eq!(summary[0]["world"], "sumo");
+}
+
+#[test]
+fn a_crashing_episode_is_retried_then_failed_and_a_batch_resumes() {
+    if !sumo_installed() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("crash.json");
+    let jsonl = dir.path().join("crash.episodes.jsonl");
+    let status = eval_cmd(&out, 2, 6)
+        .env("SAFETURN_SUMO_CRASH_EPISODES", "2")
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let recs = episodes(&jsonl);
+    assert_eq!(recs.len(), 6);
+    let failed: Vec<_> = recs.iter().filter(|r| r["outcome"] == "failed").collect();
+    assert_eq!(failed.len(), 1);
+    assert_eq!(failed[0]["episode"], 2);
+    assert_eq!(failed[0]["attempts"], 2);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(summary[0]["failed"], 1);
+
+    // Resume: keep three finished episodes and a line cut short, then run on to 8 episodes.
+    let text = std::fs::read_to_string(&jsonl).unwrap();
+    let kept: Vec<&str> = text
+        .lines()
+        .filter(|l| !l.contains("\"failed\""))
+        .take(3)
+        .collect();
+    std::fs::write(
+        &jsonl,
+        format!("{}\n{{\"scenario\":\"d\",\"pol", kept.join("\n")),
+    )
+    .unwrap();
+    assert!(eval_cmd(&out, 2, 8).status().unwrap().success());
+    let eps = outcomes(&jsonl);
+    assert_eq!(
+        eps.iter().map(|e| e.0).collect::<Vec<_>>(),
+        (0..8).collect::<Vec<_>>()
+    );
+    let fresh = dir.path().join("fresh.json");
+    assert!(eval_cmd(&fresh, 1, 8).status().unwrap().success());
+    assert_eq!(eps, outcomes(&dir.path().join("fresh.episodes.jsonl")));
+}
