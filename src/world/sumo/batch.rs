@@ -77,6 +77,9 @@ pub struct TaskResult {
     /// Set when the episode raised an error instead of finishing.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// SUMO's report of the ego's collision.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collision: Option<String>,
 }
 
 /// One line of the episodes file.
@@ -93,6 +96,8 @@ pub struct EpisodeRecord {
     pub disagreements: u64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collision: Option<String>,
 }
 
 /// The evaluation record of a SUMO batch: the mirror's fields plus the failed episodes.
@@ -141,6 +146,7 @@ pub fn worker_main(map: Arc<Map>, params: Params, opts: SumoOptions) -> Result<(
                 steps: 0,
                 disagreements: 0,
                 error: Some(e.to_string()),
+                collision: None,
             },
         };
         let text = serde_json::to_string(&r).map_err(|e| Error::Other(e.to_string()))?;
@@ -186,6 +192,7 @@ fn run_task(
         steps,
         disagreements: w.stats().collision_disagreements - before,
         error: None,
+        collision: w.collision_report().map(str::to_string),
     })
 }
 
@@ -395,7 +402,7 @@ pub fn evaluate(
                         }
                     }
                 }
-                let record = |outcome, steps, disagreements, error| EpisodeRecord {
+                let record = |outcome, steps, disagreements, error, collision| EpisodeRecord {
                     scenario: sc.clone(),
                     policy: pol.clone(),
                     world: "sumo".into(),
@@ -406,6 +413,7 @@ pub fn evaluate(
                     attempts: attempt,
                     disagreements,
                     error,
+                    collision,
                 };
                 match worker.as_mut().unwrap().run(&task) {
                     Some(r) if r.outcome == BatchOutcome::Failed && attempt < 2 => {
@@ -414,7 +422,13 @@ pub fn evaluate(
                         queue.lock().unwrap().push_front((task, attempt + 1));
                     }
                     Some(r) => {
-                        let _ = tx.send(record(r.outcome, r.steps, r.disagreements, r.error));
+                        let _ = tx.send(record(
+                            r.outcome,
+                            r.steps,
+                            r.disagreements,
+                            r.error,
+                            r.collision,
+                        ));
                     }
                     None => {
                         worker.take().unwrap().kill();
@@ -426,6 +440,7 @@ pub fn evaluate(
                                 0,
                                 0,
                                 Some("worker died twice on this episode".into()),
+                                None,
                             ));
                         }
                     }

@@ -81,6 +81,7 @@ pub struct Collision {
     pub collider: String,
     pub victim: String,
     pub kind: String,
+    pub lane: String,
 }
 
 /// Handles on the SUMO functions, looked up once.
@@ -104,6 +105,7 @@ pub struct Sumo {
     veh_speed_mode: Py<PyAny>,
     veh_lc_mode: Py<PyAny>,
     vtype_decel: Py<PyAny>,
+    vtype_min_gap: Py<PyAny>,
     per_add: Py<PyAny>,
     per_walk: Py<PyAny>,
     per_ids: Py<PyAny>,
@@ -165,6 +167,7 @@ impl Sumo {
                 veh_speed_mode: get("vehicle.setSpeedMode")?,
                 veh_lc_mode: get("vehicle.setLaneChangeMode")?,
                 vtype_decel: get("vehicletype.getDecel")?,
+                vtype_min_gap: get("vehicletype.getMinGap")?,
                 per_add: get("person.add")?,
                 per_walk: get("person.appendWalkingStage")?,
                 per_ids: get("person.getIDList")?,
@@ -333,6 +336,10 @@ impl Sumo {
         Python::attach(|py| ext(py, "getDecel", self.vtype_decel.bind(py).call1((vtype,))))
     }
 
+    pub fn vtype_min_gap(&self, vtype: &str) -> Result<f64> {
+        Python::attach(|py| ext(py, "getMinGap", self.vtype_min_gap.bind(py).call1((vtype,))))
+    }
+
     /// Adds a person now at `pos` on `edge` walking `edges` to `arrival_pos` at `speed`.
     pub fn person_add_walk(
         &self,
@@ -394,6 +401,7 @@ impl Sumo {
                     collider: ext(py, "collider", c.getattr("collider"))?,
                     victim: ext(py, "victim", c.getattr("victim"))?,
                     kind: ext(py, "type", c.getattr("type"))?,
+                    lane: ext(py, "lane", c.getattr("lane"))?,
                 });
             }
             Ok(out)

@@ -110,8 +110,10 @@ pub struct SumoWorld {
     /// Per crossing: the ends at path s = 0 and s = length.
     ends: Vec<[CrossingEnd; 2]>,
     car_decel: f64,
+    car_min_gap: f64,
     ego_s0: f64,
     last_sumo_collision: bool,
+    last_collision: Option<String>,
     stats: SumoStats,
     /// Print collision disagreements to stderr.
     pub log_disagreements: bool,
@@ -171,8 +173,10 @@ impl SumoWorld {
             pending: vec![],
             ends,
             car_decel: 4.5,
+            car_min_gap: 1.0,
             ego_s0,
             last_sumo_collision: false,
+            last_collision: None,
             stats: SumoStats::default(),
             log_disagreements: true,
         })
@@ -203,6 +207,11 @@ impl SumoWorld {
 
     pub fn sumo(&self) -> &Sumo {
         &self.sumo
+    }
+
+    /// SUMO's first collision report of this episode that involved the ego.
+    pub fn collision_report(&self) -> Option<&str> {
+        self.last_collision.as_deref()
     }
 
     /// Whether SUMO itself reported a collision involving the ego in the last step.
@@ -311,11 +320,12 @@ impl SumoWorld {
     }
 
     /// Largest speed at which SUMO accepts a car `gap` metres before a junction it may have to
-    /// stop at (brake gap v²/2b plus one step of travel, measured against SUMO's insertion check).
+    /// stop at: it must stop `minGap` (1 m) before the line with its decel, and moves one step
+    /// first. Measured against SUMO's insertion check, which accepts about 0.2 m/s more.
     fn insert_speed_limit(&self, gap: f64) -> f64 {
         let (b, dt) = (self.car_decel, self.params.dt);
-        let gap = (gap - 0.1).max(0.0);
-        0.98 * b * (-dt + (dt * dt + 2.0 * gap / b).sqrt())
+        let gap = (gap - self.car_min_gap).max(0.0);
+        b * (-dt + (dt * dt + 2.0 * gap / b).sqrt())
     }
 
     fn new_id(&mut self) -> EntityId {
@@ -613,11 +623,20 @@ impl SumoWorld {
 
     fn evaluate_outcome(&mut self) -> Result<Outcome> {
         let t = Instant::now();
-        let sumo_hit = self
+        let hit = self
             .sumo
             .collisions()?
-            .iter()
-            .any(|c| c.collider == "ego" || c.victim == "ego");
+            .into_iter()
+            .find(|c| c.collider == "ego" || c.victim == "ego");
+        let sumo_hit = hit.is_some();
+        if let Some(c) = hit
+            && self.last_collision.is_none()
+        {
+            self.last_collision = Some(format!(
+                "{} hit {} ({} on {}) at ego speed {:.1} m/s",
+                c.collider, c.victim, c.kind, c.lane, self.scene.ego.speed
+            ));
+        }
         self.stats.control_time += t.elapsed();
         let box_hit = self.scene.ego_collides(&self.map);
         self.last_sumo_collision = sumo_hit;
@@ -636,7 +655,11 @@ impl SumoWorld {
                 );
             }
         }
-        Ok(if sumo_hit || box_hit {
+        // SUMO's report decides; the box test is the check. They differ mostly where a
+        // pedestrian in the crossing's outer stripe sidesteps a few centimetres into the front
+        // of an ego standing at the stop line (the crossing's edge), which SUMO does not count,
+        // and by a step or two in when an overlap starts.
+        Ok(if sumo_hit {
             Outcome::Collision
         } else if self.scene.ego.s >= self.map.ego().window_exit_s {
             Outcome::Goal
@@ -726,6 +749,7 @@ impl World for SumoWorld {
         self.stats.load_time += t.elapsed();
         self.stats.episodes += 1;
         self.car_decel = self.sumo.vtype_decel("car")?;
+        self.car_min_gap = self.sumo.vtype_min_gap("car")?;
         let map = self.map.clone();
         for &r in &map.car_routes {
             let route = &map.routes[r];
@@ -734,6 +758,7 @@ impl World for SumoWorld {
                 .route_add(&format!("{}__exit", route.id), &[exit_edge])?;
         }
         self.rng = rng(seed, Stream::World);
+        self.last_collision = None;
         self.next_id = 1;
         self.cars.clear();
         self.persons.clear();
@@ -775,6 +800,13 @@ impl World for SumoWorld {
 
     fn map(&self) -> &Map {
         &self.map
+    }
+}
+
+impl Drop for SumoWorld {
+    /// Closes SUMO, which writes out its output files.
+    fn drop(&mut self) {
+        self.sumo.close();
     }
 }
 
