@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Creates the project-local virtual environment with the pinned SUMO wheels.
+# Creates the project-local virtual environment with the pinned SUMO wheels (libsumo for the
+# headless SUMO world, traci for watching an episode in sumo-gui).
 # Usage: scripts/setup-sumo.sh            (idempotent; VENV overrides the location)
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -7,7 +8,7 @@ VENV="${VENV:-$ROOT/.venv}"
 SUMO_VERSION=1.28.0
 PY="${PYTHON:-python3}"
 
-if [ -x "$VENV/bin/python" ] && "$VENV/bin/python" -c "import sumo, libsumo, sumolib; assert sumo.__version__ if hasattr(sumo,'__version__') else True" 2>/dev/null \
+if [ -x "$VENV/bin/python" ] && "$VENV/bin/python" -c "import sumo, libsumo, sumolib, traci; assert sumo.__version__ if hasattr(sumo,'__version__') else True" 2>/dev/null \
    && [ "$("$VENV/bin/python" -c 'import importlib.metadata as m; print(m.version("eclipse-sumo"))' 2>/dev/null)" = "$SUMO_VERSION" ]; then
   echo "SUMO $SUMO_VERSION already installed in $VENV"
   exit 0
@@ -30,5 +31,5 @@ fi
 
 "$PY" -m venv "$VENV"
 "$VENV/bin/pip" install --quiet --disable-pip-version-check \
-  "eclipse-sumo==$SUMO_VERSION" "libsumo==$SUMO_VERSION" "sumolib==$SUMO_VERSION"
+  "eclipse-sumo==$SUMO_VERSION" "libsumo==$SUMO_VERSION" "sumolib==$SUMO_VERSION" "traci==$SUMO_VERSION"
 "$VENV/bin/python" -c "import libsumo, sumo; print('SUMO', '$SUMO_VERSION', 'ready at', sumo.SUMO_HOME)"

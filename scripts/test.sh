@@ -5,4 +5,6 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 scripts/setup-sumo.sh
+# The SUMO world embeds the venv's Python (pyo3): build against that interpreter.
+export PYO3_PYTHON="$ROOT/.venv/bin/python"
 cargo test --release --locked "$@"

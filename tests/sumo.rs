@@ -307,12 +307,12 @@ fn killing_a_worker_mid_batch_loses_no_episode_and_workers_do_not_change_results
     let start = Instant::now();
     let mut killed = None;
     while start.elapsed() < Duration::from_secs(60) {
-        if episodes(&jsonl).len() >= 4 {
-            if let Some(&w) = children(parent.id()).first() {
-                let _ = Command::new("kill").arg("-9").arg(w.to_string()).status();
-                killed = Some(w);
-                break;
-            }
+        if episodes(&jsonl).len() >= 4
+            && let Some(&w) = children(parent.id()).first()
+        {
+            let _ = Command::new("kill").arg("-9").arg(w.to_string()).status();
+            killed = Some(w);
+            break;
         }
         std::thread::sleep(Duration::from_millis(5));
     }

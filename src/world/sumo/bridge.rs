@@ -10,7 +10,7 @@ use std::sync::Once;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyTuple};
+use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 
 use crate::error::{Error, Result};
 
@@ -122,6 +122,14 @@ pub struct RawPose {
     pub y: f64,
     pub angle_deg: f64,
     pub speed: f64,
+}
+
+/// One step's state as SUMO reports it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StepState {
+    pub vehicles: Vec<(String, RawPose)>,
+    pub persons: Vec<(String, RawPose)>,
+    pub ego_distance: Option<f64>,
 }
 
 impl Sumo {
@@ -341,6 +349,7 @@ impl Sumo {
     }
 
     /// Adds a person now at `pos` on `edge` walking `edges` to `arrival_pos` at `speed`.
+    #[allow(clippy::too_many_arguments)]
     pub fn person_add_walk(
         &self,
         id: &str,
@@ -384,6 +393,64 @@ impl Sumo {
                 angle_deg,
                 speed,
             })
+        })
+    }
+
+    /// The whole state in one entry into the interpreter: every vehicle's and person's pose
+    /// (SUMO's ids, its own objects passed back as arguments), and the odometer of `ego`
+    /// (`None` when it is not in the network).
+    pub fn read_all(&self, ego: &str) -> Result<StepState> {
+        Python::attach(|py| {
+            let e = |what: &str, x: PyErr| err(py, what, x);
+            let pose = |pos: &Py<PyAny>,
+                        ang: &Py<PyAny>,
+                        spd: &Py<PyAny>,
+                        id: &Bound<'_, PyAny>|
+             -> Result<RawPose> {
+                let (x, y): (f64, f64) = ext(py, "getPosition", pos.bind(py).call1((id,)))?;
+                Ok(RawPose {
+                    x,
+                    y,
+                    angle_deg: ext(py, "getAngle", ang.bind(py).call1((id,)))?,
+                    speed: ext(py, "getSpeed", spd.bind(py).call1((id,)))?,
+                })
+            };
+            let mut st = StepState::default();
+            let ids = self
+                .veh_ids
+                .bind(py)
+                .call0()
+                .map_err(|x| e("getIDList", x))?;
+            for id in ids.try_iter().map_err(|x| e("getIDList", x))? {
+                let id = id.map_err(|x| e("getIDList", x))?;
+                let name = id
+                    .cast::<PyString>()
+                    .map_err(|x| e("getIDList", x.into()))?
+                    .to_str()
+                    .map_err(|x| e("getIDList", x))?
+                    .to_string();
+                let p = pose(&self.veh_pos, &self.veh_angle, &self.veh_speed, &id)?;
+                if name == ego {
+                    st.ego_distance = Some(ext(
+                        py,
+                        "getDistance",
+                        self.veh_distance.bind(py).call1((&id,)),
+                    )?);
+                }
+                st.vehicles.push((name, p));
+            }
+            let ids = self
+                .per_ids
+                .bind(py)
+                .call0()
+                .map_err(|x| e("getIDList", x))?;
+            for id in ids.try_iter().map_err(|x| e("getIDList", x))? {
+                let id = id.map_err(|x| e("getIDList", x))?;
+                let name: String = id.extract().map_err(|x| e("getIDList", x))?;
+                let p = pose(&self.per_pos, &self.per_angle, &self.per_speed, &id)?;
+                st.persons.push((name, p));
+            }
+            Ok(st)
         })
     }
 

@@ -530,28 +530,23 @@ impl SumoWorld {
     fn read_scene(&mut self) -> Result<()> {
         let t = Instant::now();
         let map = self.map.clone();
-        let ids = self.sumo.vehicle_ids()?;
-        let mut present: Vec<(EntityId, Car)> = Vec::with_capacity(ids.len());
-        let mut ego_seen = false;
+        let st = self.sumo.read_all("ego")?;
         let car_len = map.vtypes.car.length;
-        for vid in &ids {
+        let mut present: Vec<Car> = Vec::with_capacity(st.vehicles.len());
+        for (vid, p) in &st.vehicles {
             if vid == "ego" {
-                let p = self.sumo.vehicle_pose(vid)?;
-                let d = self.sumo.vehicle_distance(vid)?;
                 let (pos, heading) = sumo_to_scene(p.x, p.y, p.angle_deg, map.vtypes.ego.length);
                 self.scene.ego = EgoState {
-                    s: self.ego_s0 + d,
+                    s: self.ego_s0 + st.ego_distance.unwrap_or(0.0),
                     speed: p.speed,
                     pos,
                     heading,
                 };
-                ego_seen = true;
                 continue;
             }
             let Some(info) = self.cars.get(vid) else {
                 continue;
             };
-            let p = self.sumo.vehicle_pose(vid)?;
             let (pos, heading) = sumo_to_scene(p.x, p.y, p.angle_deg, car_len);
             let route = &map.routes[info.route];
             let s = route.path.project(pos).s;
@@ -559,44 +554,40 @@ impl SumoWorld {
             if s - car_len / 2.0 > route.window_exit_s {
                 continue;
             }
-            present.push((
-                info.id,
-                Car {
-                    id: info.id,
-                    pos,
-                    heading,
-                    speed: p.speed,
-                    route: Some((info.route, s)),
-                },
-            ));
+            present.push(Car {
+                id: info.id,
+                pos,
+                heading,
+                speed: p.speed,
+                route: Some((info.route, s)),
+            });
         }
-        if !ego_seen {
+        if st.ego_distance.is_none() {
             return Err(Error::Other(format!(
                 "SUMO lost the ego at t = {:.1} s (it left the network or was removed)",
                 self.sumo.time().unwrap_or(f64::NAN)
             )));
         }
-        // Cars that SUMO refused to insert, or that left the network, are forgotten.
+        let in_sumo = |id: &str| st.vehicles.iter().any(|(v, _)| v == id);
+        // Cars that SUMO refused to insert are forgotten, and so are cars that left.
         for vid in std::mem::take(&mut self.pending) {
-            if !ids.contains(&vid) {
+            if !in_sumo(&vid) {
                 self.stats.insert_failures += 1;
                 self.cars.remove(&vid);
             }
         }
         if self.cars.len() > 64 {
-            self.cars.retain(|k, _| ids.contains(k));
+            self.cars.retain(|k, _| in_sumo(k));
         }
-        present.sort_by_key(|(id, _)| *id);
-        self.scene.cars = present.into_iter().map(|(_, c)| c).collect();
+        present.sort_by_key(|c| c.id);
+        self.scene.cars = present;
 
-        let pids = self.sumo.person_ids()?;
         let ped_len = map.vtypes.ped.length;
-        let mut peds = Vec::with_capacity(pids.len());
-        for pid in &pids {
+        let mut peds = Vec::with_capacity(st.persons.len());
+        for (pid, p) in &st.persons {
             let Some(&id) = self.persons.get(pid) else {
                 continue;
             };
-            let p = self.sumo.person_pose(pid)?;
             let (pos, heading) = sumo_to_scene(p.x, p.y, p.angle_deg, ped_len);
             let on = map
                 .match_crossing(pos, heading)
@@ -614,7 +605,10 @@ impl SumoWorld {
                 on,
             });
         }
-        self.persons.retain(|k, _| pids.contains(k));
+        if self.persons.len() > peds.len() + 16 {
+            self.persons
+                .retain(|k, _| st.persons.iter().any(|(p, _)| p == k));
+        }
         peds.sort_by_key(|p| p.id);
         self.scene.pedestrians = peds;
         self.stats.read_time += t.elapsed();

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Sets up and runs the main job on SUMO: scenario e (flows of cars and pedestrians) headless in
+# Eclipse SUMO 1.28 with the best controller available today (the rule-based ego), 1,000
+# episodes on 2 worker processes; writes results/sumo_eval.json (+ .episodes.jsonl, which lets
+# an interrupted run resume) and prints the result table.
+# Usage: [SCENARIO=all] [EPISODES=N] [WORKERS=N] scripts/run-sumo.sh [extra safeturn eval args]
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+scripts/setup-sumo.sh
+export PYO3_PYTHON="$ROOT/.venv/bin/python"
+cargo build --release --locked
+mkdir -p results
+exec target/release/safeturn eval --world sumo --scenario "${SCENARIO:-e}" --policy rule-based \
+  --episodes "${EPISODES:-1000}" --seed 1 --workers "${WORKERS:-2}" --out results/sumo_eval.json "$@"
