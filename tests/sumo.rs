@@ -326,6 +326,35 @@ fn killing_a_worker_mid_batch_loses_no_episode_and_workers_do_not_change_results
     assert_eq!(summary[0]["failed"], 0);
     assert_eq!(summary[0]["episodes"], n);
     assert_eq!(summary[0]["world"], "sumo");
+    // The mirror's record fields, plus the failed episodes and the collision-check count.
+    let mirror = dir.path().join("mirror.json");
+    let st = Command::new(bin())
+        .args([
+            "eval",
+            "--world",
+            "mirror",
+            "--scenario",
+            "d",
+            "--episodes",
+            "3",
+            "--out",
+        ])
+        .arg(&mirror)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&mirror).unwrap()).unwrap();
+    let keys = |v: &serde_json::Value| {
+        let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+        k.sort();
+        k
+    };
+    let mut expected = keys(&m[0]);
+    expected.extend(["collision_disagreements".to_string(), "failed".to_string()]);
+    expected.sort();
+    assert_eq!(keys(&summary[0]), expected);
 }
 
 #[test]
