@@ -127,7 +127,8 @@ pub struct RawPose {
 /// One step's state as SUMO reports it.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StepState {
-    pub vehicles: Vec<(String, RawPose)>,
+    /// Vehicles with their pose (`None` when the caller asked to skip it).
+    pub vehicles: Vec<(String, Option<RawPose>)>,
     pub persons: Vec<(String, RawPose)>,
     pub ego_distance: Option<f64>,
 }
@@ -397,9 +398,9 @@ impl Sumo {
     }
 
     /// The whole state in one entry into the interpreter: every vehicle's and person's pose
-    /// (SUMO's ids, its own objects passed back as arguments), and the odometer of `ego`
-    /// (`None` when it is not in the network).
-    pub fn read_all(&self, ego: &str) -> Result<StepState> {
+    /// (SUMO's own id objects passed back as arguments), and the odometer of `ego` (`None` when
+    /// it is not in the network). Vehicles for which `skip` holds are listed without a pose.
+    pub fn read_all(&self, ego: &str, skip: impl Fn(&str) -> bool) -> Result<StepState> {
         Python::attach(|py| {
             let e = |what: &str, x: PyErr| err(py, what, x);
             let pose = |pos: &Py<PyAny>,
@@ -407,12 +408,13 @@ impl Sumo {
                         spd: &Py<PyAny>,
                         id: &Bound<'_, PyAny>|
              -> Result<RawPose> {
-                let (x, y): (f64, f64) = ext(py, "getPosition", pos.bind(py).call1((id,)))?;
+                let args = PyTuple::new(py, [id]).map_err(|x| e("args", x))?;
+                let (x, y): (f64, f64) = ext(py, "getPosition", pos.bind(py).call1(&args))?;
                 Ok(RawPose {
                     x,
                     y,
-                    angle_deg: ext(py, "getAngle", ang.bind(py).call1((id,)))?,
-                    speed: ext(py, "getSpeed", spd.bind(py).call1((id,)))?,
+                    angle_deg: ext(py, "getAngle", ang.bind(py).call1(&args))?,
+                    speed: ext(py, "getSpeed", spd.bind(py).call1(&args))?,
                 })
             };
             let mut st = StepState::default();
@@ -429,6 +431,10 @@ impl Sumo {
                     .to_str()
                     .map_err(|x| e("getIDList", x))?
                     .to_string();
+                if skip(&name) {
+                    st.vehicles.push((name, None));
+                    continue;
+                }
                 let p = pose(&self.veh_pos, &self.veh_angle, &self.veh_speed, &id)?;
                 if name == ego {
                     st.ego_distance = Some(ext(
@@ -437,7 +443,7 @@ impl Sumo {
                         self.veh_distance.bind(py).call1((&id,)),
                     )?);
                 }
-                st.vehicles.push((name, p));
+                st.vehicles.push((name, Some(p)));
             }
             let ids = self
                 .per_ids

@@ -104,6 +104,10 @@ pub struct SumoWorld {
     outcome: Outcome,
     next_id: EntityId,
     cars: HashMap<String, CarInfo>,
+    /// Cars past the window: still in SUMO, no longer read.
+    gone: std::collections::HashSet<String>,
+    /// The ego speed last sent to SUMO (a speed command holds until changed).
+    commanded: f64,
     persons: HashMap<String, EntityId>,
     /// Cars added since the last step (checked for refused insertions).
     pending: Vec<String>,
@@ -169,6 +173,8 @@ impl SumoWorld {
             outcome: Outcome::Running,
             next_id: 1,
             cars: HashMap::new(),
+            gone: Default::default(),
+            commanded: -1.0,
             persons: HashMap::new(),
             pending: vec![],
             ends,
@@ -530,10 +536,12 @@ impl SumoWorld {
     fn read_scene(&mut self) -> Result<()> {
         let t = Instant::now();
         let map = self.map.clone();
-        let st = self.sumo.read_all("ego")?;
+        let gone = &self.gone;
+        let st = self.sumo.read_all("ego", |id| gone.contains(id))?;
         let car_len = map.vtypes.car.length;
         let mut present: Vec<Car> = Vec::with_capacity(st.vehicles.len());
         for (vid, p) in &st.vehicles {
+            let Some(p) = p else { continue };
             if vid == "ego" {
                 let (pos, heading) = sumo_to_scene(p.x, p.y, p.angle_deg, map.vtypes.ego.length);
                 self.scene.ego = EgoState {
@@ -550,8 +558,10 @@ impl SumoWorld {
             let (pos, heading) = sumo_to_scene(p.x, p.y, p.angle_deg, car_len);
             let route = &map.routes[info.route];
             let s = route.path.project(pos).s;
-            // The mirror's window: a car leaves once its rear passes the window's end.
+            // The mirror's window: a car leaves once its rear passes the window's end (for good:
+            // SUMO keeps it until the end of its edge, but it is not read any more).
             if s - car_len / 2.0 > route.window_exit_s {
+                self.gone.insert(vid.clone());
                 continue;
             }
             present.push(Car {
@@ -578,6 +588,7 @@ impl SumoWorld {
         }
         if self.cars.len() > 64 {
             self.cars.retain(|k, _| in_sumo(k));
+            self.gone.retain(|k| in_sumo(k));
         }
         present.sort_by_key(|c| c.id);
         self.scene.cars = present;
@@ -696,9 +707,12 @@ impl SumoWorld {
     pub fn advance(&mut self, ego_accel: f64) -> Result<Outcome> {
         let v =
             (self.scene.ego.speed + ego_accel * self.params.dt).clamp(0.0, self.params.speed_limit);
-        let t = Instant::now();
-        self.sumo.vehicle_set_speed("ego", v)?;
-        self.stats.control_time += t.elapsed();
+        if v != self.commanded {
+            let t = Instant::now();
+            self.sumo.vehicle_set_speed("ego", v)?;
+            self.stats.control_time += t.elapsed();
+            self.commanded = v;
+        }
         if self.scene.cars.len() < self.scenario.max_cars
             && self.rng.random_bool(self.scenario.car_birth)
         {
@@ -755,6 +769,8 @@ impl World for SumoWorld {
         self.last_collision = None;
         self.next_id = 1;
         self.cars.clear();
+        self.gone.clear();
+        self.commanded = -1.0;
         self.persons.clear();
         self.pending.clear();
         self.scene = Scene {
