@@ -295,7 +295,7 @@ fn killing_a_worker_mid_batch_loses_no_episode_and_workers_do_not_change_results
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let n = 16;
+    let n = 24;
     let reference = dir.path().join("one.json");
     assert!(eval_cmd(&reference, 1, n).status().unwrap().success());
     let ref_eps = outcomes(&dir.path().join("one.episodes.jsonl"));
@@ -310,7 +310,9 @@ fn killing_a_worker_mid_batch_loses_no_episode_and_workers_do_not_change_results
         if episodes(&jsonl).len() >= 4
             && let Some(&w) = children(parent.id()).first()
         {
-            let _ = Command::new("kill").arg("-9").arg(w.to_string()).status();
+            let _ = Command::new("sh")
+                .args(["-c", &format!("kill -9 {w}")])
+                .status();
             killed = Some(w);
             break;
         }
@@ -380,6 +382,13 @@ fn a_crashing_episode_is_retried_then_failed_and_a_batch_resumes() {
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(summary[0]["failed"], 1);
 
+    // A failed episode is run again by a resumed batch (here without the crash).
+    assert!(eval_cmd(&out, 2, 6).status().unwrap().success());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(summary[0]["failed"], 0);
+    assert_eq!(episodes(&jsonl).len(), 7);
+
     // Resume: keep three finished episodes and a line cut short, then run on to 8 episodes.
     let text = std::fs::read_to_string(&jsonl).unwrap();
     let kept: Vec<&str> = text
@@ -401,4 +410,57 @@ fn a_crashing_episode_is_retried_then_failed_and_a_batch_resumes() {
     let fresh = dir.path().join("fresh.json");
     assert!(eval_cmd(&fresh, 1, 8).status().unwrap().success());
     assert_eq!(eps, outcomes(&dir.path().join("fresh.episodes.jsonl")));
+}
+
+#[test]
+fn a_single_run_writes_sumo_outputs() {
+    if !sumo_installed() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (fcd, col, trace) = (
+        dir.path().join("fcd.xml"),
+        dir.path().join("collisions.xml"),
+        dir.path().join("trace.csv"),
+    );
+    let out = Command::new(bin())
+        .args(["run", "--world", "sumo", "--scenario", "e", "--seed", "1"])
+        .arg("--fcd")
+        .arg(&fcd)
+        .arg("--collisions")
+        .arg(&col)
+        .arg("--trace")
+        .arg(&trace)
+        .env_remove("DISPLAY")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("scenario e policy rule-based seed 1 episode 0:"),
+        "{text}"
+    );
+    let fcd = std::fs::read_to_string(&fcd).unwrap();
+    let steps = std::fs::read_to_string(&trace)
+        .unwrap()
+        .lines()
+        .filter(|l| l.contains(",ego,"))
+        .count();
+    // One FCD time step per simulated step, the ego in them.
+    assert!(fcd.matches("<timestep").count() >= steps, "{steps}");
+    assert!(fcd.contains("id=\"ego\""));
+    assert!(
+        std::fs::read_to_string(&col)
+            .unwrap()
+            .contains("<collisions")
+    );
+    // Without a display the GUI is refused with a clear message.
+    let out = Command::new(bin())
+        .args(["run", "--world", "sumo", "--scenario", "a", "--gui"])
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--gui needs a display"));
 }

@@ -290,7 +290,8 @@ impl Worker {
     }
 }
 
-/// Reads the finished episodes of (scenario, policy, seed) from an episodes file.
+/// Reads the finished episodes of (scenario, policy, seed) from an episodes file (the last
+/// line of an episode wins).
 pub fn read_done(
     path: &Path,
     scenario: &str,
@@ -308,7 +309,13 @@ pub fn read_done(
         let Ok(r) = serde_json::from_str::<EpisodeRecord>(line) else {
             continue;
         };
-        if r.scenario == scenario && r.policy == policy && r.seed == seed && r.world == "sumo" {
+        // A failed episode is not a finished one: a resumed batch runs it again.
+        if r.scenario == scenario
+            && r.policy == policy
+            && r.seed == seed
+            && r.world == "sumo"
+            && r.outcome != BatchOutcome::Failed
+        {
             done.insert(r.episode, r);
         }
     }
