@@ -1,7 +1,7 @@
 //! safeturn: safe reinforcement learning with scene decomposition for an automated car
 //! turning left at an urban T-intersection, on a SUMO-defined network.
 //!
-//! The pipeline (one decision every 0.1 s): a [`world::World`] (the mirror simulator, later SUMO)
+//! The pipeline (one decision every 0.1 s): a [`world::World`] (the mirror simulator or SUMO)
 //! produces a ground-truth [`scene::Scene`]; the controller sees a perceived copy of it and a
 //! [`policy::Policy`] picks one of the discrete ego accelerations.
 

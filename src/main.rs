@@ -57,7 +57,7 @@ enum Command {
         episodes: u64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Worker threads (default: all cores). Results do not depend on it.
+        /// Mirror: worker threads (default: all cores). Results do not depend on it.
         #[arg(long)]
         threads: Option<usize>,
         /// JSON output: one record per (scenario, policy), rewritten after each pair.
