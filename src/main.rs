@@ -123,19 +123,49 @@ enum Command {
     },
 }
 
+/// The SUMO API a build drives by default: the C++ one when it is linked in.
+const DEFAULT_SUMO_API: &str = if cfg!(feature = "sumo-cpp") {
+    "cpp"
+} else {
+    "python"
+};
+
 #[derive(Args, Clone)]
 struct SumoArgs {
     /// SUMO: configuration to load instead of sumo/scenario_<name>.sumocfg.
     #[arg(long)]
     sumocfg: Option<PathBuf>,
+    /// SUMO: how to drive it: python (libsumo embedded with pyo3; the default build) or cpp (C
+    /// shim over SUMO's C++ API; the default of a build with --features sumo-cpp).
+    #[arg(long, default_value = DEFAULT_SUMO_API)]
+    sumo_api: String,
 }
 
 impl SumoArgs {
-    fn options(&self) -> SumoOptions {
-        SumoOptions {
+    fn options(&self) -> Result<SumoOptions> {
+        let cpp = match self.sumo_api.as_str() {
+            "python" => false,
+            "cpp" => true,
+            other => {
+                return Err(Error::InvalidArgument(format!(
+                    "--sumo-api {other}: valid are python, cpp"
+                )));
+            }
+        };
+        Ok(SumoOptions {
             config: self.sumocfg.clone(),
+            cpp,
             ..SumoOptions::default()
+        })
+    }
+
+    /// The same choice for a worker process.
+    fn worker_args(&self) -> Vec<String> {
+        let mut a = vec!["--sumo-api".to_string(), self.sumo_api.clone()];
+        if let Some(c) = &self.sumocfg {
+            a.extend(["--sumocfg".into(), c.display().to_string()]);
         }
+        a
     }
 }
 
@@ -253,7 +283,7 @@ fn run(cli: Cli) -> Result<()> {
                         collisions: collisions.clone(),
                         gui,
                         gui_delay_ms: gui_delay,
-                        ..sumo.options()
+                        ..sumo.options()?
                     },
                 )?),
             };
@@ -333,11 +363,11 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let sc = Scenario::get(&scenario)?;
             let map = Arc::new(map.load(&params)?);
-            bench_sumo(&map, &params, &sc, episodes, sumo.options())
+            bench_sumo(&map, &params, &sc, episodes, sumo.options()?)
         }
         Command::SumoWorker { sumo, map } => {
             let map = Arc::new(map.load(&params)?);
-            batch::worker_main(map, params, sumo.options())
+            batch::worker_main(map, params, sumo.options()?)
         }
     }
 }
@@ -368,16 +398,16 @@ fn eval_sumo(
     }
     // Fail early, in this process, when the map or SUMO is missing.
     map.load(&Params::default())?;
-    safeturn::world::sumo::Sumo::open(safeturn::world::sumo::Backend::Libsumo)?;
+    if !sumo.options()?.cpp {
+        safeturn::world::sumo::Sumo::open(safeturn::world::sumo::Backend::Libsumo)?;
+    }
     let mut args = vec![
         "--net".to_string(),
         map.net.display().to_string(),
         "--routes".into(),
         map.routes.display().to_string(),
     ];
-    if let Some(c) = &sumo.sumocfg {
-        args.extend(["--sumocfg".into(), c.display().to_string()]);
-    }
+    args.extend(sumo.worker_args());
     let episodes_file = out.as_deref().map(batch::episodes_path);
     let log = out
         .as_deref()
@@ -439,6 +469,7 @@ fn bench_sumo(
             "--episodes must be at least 1".into(),
         ));
     }
+    let api = if opts.cpp { "C++" } else { "Python libsumo" };
     let mut w = SumoWorld::new(map.clone(), *params, sc.clone(), opts)?;
     w.log_disagreements = false;
     let mut pol = PolicyKind::RuleBased.build();
@@ -470,14 +501,15 @@ fn bench_sumo(
     let loop_s = loop_time.as_secs_f64();
     let per = |d: f64| 1e3 * d / steps as f64;
     println!(
-        "SUMO benchmark, scenario {}, rule-based ego, {} episodes, {} steps ({:.1} entities/step)",
+        "SUMO benchmark ({} API), scenario {}, rule-based ego, {} episodes, {} steps ({:.1} entities/step)",
+        api,
         sc.name,
         episodes,
         steps,
         entity_steps as f64 / steps as f64
     );
     println!(
-        "  bare libsumo simulation.step   {:>9.0} steps/s  ({:.4} ms/step)",
+        "  bare SUMO simulation.step      {:>9.0} steps/s  ({:.4} ms/step)",
         steps as f64 / step_s,
         per(step_s)
     );
@@ -488,20 +520,23 @@ fn bench_sumo(
     );
     let read = st.read_time.as_secs_f64() * (steps as f64 / st.steps as f64);
     let control = st.control_time.as_secs_f64();
+    let spawn = st.spawn_time.as_secs_f64();
     let pol_s = policy_time.as_secs_f64();
     println!(
-        "    of which: state read {:.4} ms, SUMO control calls (setSpeed, spawns, getCollisions) {:.4} ms, policy {:.4} ms, rest {:.4} ms",
+        "    of which: state read {:.4} ms, ego command + collision query {:.4} ms, demand insertion {:.4} ms, policy {:.4} ms, rest {:.4} ms",
         per(read),
         per(control),
+        per(spawn),
         per(pol_s),
-        per(loop_s - step_s - read - control - pol_s).max(0.0)
+        per(loop_s - step_s - read - control - spawn - pol_s).max(0.0)
     );
     println!(
-        "  ratio loop/step {:.3}: the loop adds {:.1} % to the SUMO step ({:.1} % from the controller itself, {:.1} % from reading and driving SUMO)",
+        "  ratio loop/step {:.3}: the loop adds {:.1} % to the SUMO step: {:.1} % the controller itself (perception copy, policy), {:.1} % reading the state and commanding the ego, {:.1} % inserting the scenario's demand",
         loop_s / step_s,
         100.0 * (loop_s - step_s) / step_s,
         100.0 * pol_s / step_s,
-        100.0 * (loop_s - step_s - pol_s) / step_s
+        100.0 * (loop_s - step_s - pol_s - spawn) / step_s,
+        100.0 * spawn / step_s
     );
     println!(
         "  resets: {:.1} ms per load; whole run {:.1} episodes/s ({:.2} s)",

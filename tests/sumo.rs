@@ -64,6 +64,7 @@ fn bin() -> &'static str {
 }
 
 #[test]
+#[cfg(not(feature = "sumo-cpp"))] // a C++ build finds SUMO through its rpath, not the venv
 fn missing_sumo_names_the_install_command() {
     let out = Command::new(bin())
         .args(["run", "--world", "sumo", "--scenario", "a"])

@@ -14,6 +14,8 @@ use pyo3::types::{PyDict, PyList, PyString, PyTuple};
 
 use crate::error::{Error, Result};
 
+pub use super::api::{Collision, RawPose, StepState, SumoApi};
+
 /// How this process drives SUMO.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Backend {
@@ -75,15 +77,6 @@ where
     v.extract::<T>().map_err(|e| err(py, what, e.into()))
 }
 
-/// A collision SUMO reported.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Collision {
-    pub collider: String,
-    pub victim: String,
-    pub kind: String,
-    pub lane: String,
-}
-
 /// Handles on the SUMO functions, looked up once.
 pub struct Sumo {
     backend: Backend,
@@ -112,25 +105,6 @@ pub struct Sumo {
     per_pos: Py<PyAny>,
     per_angle: Py<PyAny>,
     per_speed: Py<PyAny>,
-}
-
-/// A pose read from SUMO: front-bumper centre and navigational angle (degrees, 0 = north,
-/// clockwise), plus speed.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RawPose {
-    pub x: f64,
-    pub y: f64,
-    pub angle_deg: f64,
-    pub speed: f64,
-}
-
-/// One step's state as SUMO reports it.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct StepState {
-    /// Vehicles with their pose (`None` when the caller asked to skip it).
-    pub vehicles: Vec<(String, Option<RawPose>)>,
-    pub persons: Vec<(String, RawPose)>,
-    pub ego_distance: Option<f64>,
 }
 
 impl Sumo {
@@ -400,7 +374,7 @@ impl Sumo {
     /// The whole state in one entry into the interpreter: every vehicle's and person's pose
     /// (SUMO's own id objects passed back as arguments), and the odometer of `ego` (`None` when
     /// it is not in the network). Vehicles for which `skip` holds are listed without a pose.
-    pub fn read_all(&self, ego: &str, skip: impl Fn(&str) -> bool) -> Result<StepState> {
+    pub fn read_all(&self, ego: &str, skip: &dyn Fn(&str) -> bool) -> Result<StepState> {
         Python::attach(|py| {
             let e = |what: &str, x: PyErr| err(py, what, x);
             let pose = |pos: &Py<PyAny>,
@@ -492,5 +466,63 @@ impl Sumo {
             let r = obj.call1(args).map_err(|e| err(py, path, e))?;
             Ok(r.str().map(|s| s.to_string()).unwrap_or_default())
         })
+    }
+}
+
+impl SumoApi for Sumo {
+    fn begin(&self, binary: &str, args: &[String]) -> Result<()> {
+        Sumo::begin(self, binary, args)
+    }
+    fn close(&self) {
+        Sumo::close(self)
+    }
+    fn step(&self) -> Result<()> {
+        Sumo::step(self)
+    }
+    fn time(&self) -> Result<f64> {
+        Sumo::time(self)
+    }
+    fn route_add(&self, id: &str, edges: &[String]) -> Result<()> {
+        Sumo::route_add(self, id, edges)
+    }
+    fn vehicle_add(
+        &self,
+        id: &str,
+        route: &str,
+        vtype: &str,
+        depart_pos: f64,
+        depart_speed: f64,
+    ) -> Result<()> {
+        Sumo::vehicle_add(self, id, route, vtype, depart_pos, depart_speed)
+    }
+    fn vehicle_set_speed(&self, id: &str, v: f64) -> Result<()> {
+        Sumo::vehicle_set_speed(self, id, v)
+    }
+    fn vehicle_take_control(&self, id: &str) -> Result<()> {
+        Sumo::vehicle_take_control(self, id)
+    }
+    fn vtype_decel_min_gap(&self, vtype: &str) -> Result<(f64, f64)> {
+        Ok((self.vtype_decel(vtype)?, self.vtype_min_gap(vtype)?))
+    }
+    fn person_add_walk(
+        &self,
+        id: &str,
+        vtype: &str,
+        edge: &str,
+        pos: f64,
+        edges: &[String],
+        arrival_pos: f64,
+        speed: f64,
+    ) -> Result<()> {
+        Sumo::person_add_walk(self, id, vtype, edge, pos, edges, arrival_pos, speed)
+    }
+    fn read_all(&self, ego: &str, skip: &dyn Fn(&str) -> bool) -> Result<StepState> {
+        Sumo::read_all(self, ego, skip)
+    }
+    fn collisions_with(&self, who: &str) -> Result<Option<Collision>> {
+        Ok(self
+            .collisions()?
+            .into_iter()
+            .find(|c| c.collider == who || c.victim == who))
     }
 }

@@ -8,8 +8,11 @@
 //! angles navigational degrees (0 = north, clockwise); the scene holds box centres and headings
 //! in radians from +x, counter-clockwise.
 
+pub mod api;
 pub mod batch;
 pub mod bridge;
+#[cfg(feature = "sumo-cpp")]
+pub mod cpp;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -28,10 +31,11 @@ use crate::scene::{Car, EgoState, EntityId, Outcome, Pedestrian, Scene};
 use crate::seed::{Stream, rng, splitmix64};
 
 use super::World;
+pub use api::SumoApi;
 pub use bridge::{Backend, INSTALL_HINT, Sumo};
 
 /// How a SUMO world is run: which configuration, which optional SUMO outputs, GUI or not.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct SumoOptions {
     /// The `.sumocfg`; default `sumo/scenario_<name>.sumocfg` of the scenario.
     pub config: Option<PathBuf>,
@@ -43,6 +47,35 @@ pub struct SumoOptions {
     pub gui: bool,
     /// Delay between GUI steps (ms).
     pub gui_delay_ms: u32,
+    /// Drive SUMO through the C shim over its C++ API instead of embedded Python
+    /// (needs a build with the `sumo-cpp` feature).
+    pub cpp: bool,
+}
+
+impl Default for SumoOptions {
+    fn default() -> Self {
+        SumoOptions {
+            config: None,
+            fcd: None,
+            collisions: None,
+            gui: false,
+            gui_delay_ms: 100,
+            cpp: cfg!(feature = "sumo-cpp"),
+        }
+    }
+}
+
+#[cfg(feature = "sumo-cpp")]
+fn cpp_backend() -> Result<Box<dyn SumoApi>> {
+    Ok(Box::new(cpp::SumoCpp::open()?))
+}
+
+#[cfg(not(feature = "sumo-cpp"))]
+fn cpp_backend() -> Result<Box<dyn SumoApi>> {
+    Err(Error::InvalidArgument(
+        "this binary has no C++ SUMO backend: build it with `cargo build --release --features sumo-cpp`"
+            .into(),
+    ))
 }
 
 /// The project's SUMO configuration directory.
@@ -69,11 +102,14 @@ pub struct SumoStats {
     pub insert_failures: u64,
     /// Initial cars the mirror would place inside the junction, which SUMO cannot.
     pub skipped_in_junction: u64,
-    /// Time in `load` (reset), in `simulation.step`, reading the state, and in other SUMO calls.
+    /// Time in `load` (reset), in `simulation.step`, reading the state, and in the ego's
+    /// commands and the collision query.
     pub load_time: Duration,
     pub step_time: Duration,
     pub read_time: Duration,
     pub control_time: Duration,
+    /// Time inserting the scenario's demand (vehicle.add, person.add + walking stage).
+    pub spawn_time: Duration,
 }
 
 /// A pedestrian's end of a crossing: the sidewalk edge there and the junction-side position.
@@ -97,7 +133,7 @@ pub struct SumoWorld {
     params: Params,
     scenario: Scenario,
     opts: SumoOptions,
-    sumo: Sumo,
+    sumo: Box<dyn SumoApi>,
     binary: String,
     rng: ChaCha8Rng,
     scene: Scene,
@@ -138,7 +174,7 @@ impl SumoWorld {
         scenario: Scenario,
         opts: SumoOptions,
     ) -> Result<Self> {
-        let (backend, binary) = if opts.gui {
+        let (sumo, binary): (Box<dyn SumoApi>, String) = if opts.gui {
             if std::env::var_os("DISPLAY").is_none()
                 && std::env::var_os("WAYLAND_DISPLAY").is_none()
             {
@@ -147,11 +183,20 @@ impl SumoWorld {
                         .into(),
                 ));
             }
-            (Backend::Gui, Sumo::gui_binary()?)
+            (Box::new(Sumo::open(Backend::Gui)?), Sumo::gui_binary()?)
+        } else if opts.cpp {
+            (cpp_backend()?, "sumo".to_string())
+        } else if cfg!(feature = "sumo-cpp") {
+            // Two copies of SUMO (libsumocpp linked in, libsumo's own in the Python module)
+            // in one process corrupt each other.
+            return Err(Error::InvalidArgument(
+                "this binary is linked with SUMO's C++ library (feature sumo-cpp), so libsumo cannot \
+                 be loaded beside it: use --sumo-api cpp, or a build without the feature"
+                    .into(),
+            ));
         } else {
-            (Backend::Libsumo, "sumo".to_string())
+            (Box::new(Sumo::open(Backend::Libsumo)?), "sumo".to_string())
         };
-        let sumo = Sumo::open(backend)?;
         let ends = Self::crossing_ends(&map)?;
         let ego_s0 = map.ego().stop_line_s - map.vtypes.ego.length / 2.0;
         let ego = Self::ego_state(&map, ego_s0);
@@ -211,8 +256,8 @@ impl SumoWorld {
         self.scenario = scenario;
     }
 
-    pub fn sumo(&self) -> &Sumo {
-        &self.sumo
+    pub fn sumo(&self) -> &dyn SumoApi {
+        self.sumo.as_ref()
     }
 
     /// SUMO's first collision report of this episode that involved the ego.
@@ -380,7 +425,7 @@ impl SumoWorld {
         let t = Instant::now();
         self.sumo
             .vehicle_add(&vid, &sumo_route, "car", pos, speed)?;
-        self.stats.control_time += t.elapsed();
+        self.stats.spawn_time += t.elapsed();
         self.cars.insert(vid.clone(), CarInfo { id, route });
         self.pending.push(vid);
         Ok(true)
@@ -444,7 +489,7 @@ impl SumoWorld {
                 };
             if !ahead {
                 // Past the road and walking away: the mirror drops it within a second.
-                self.stats.control_time += t.elapsed();
+                self.stats.spawn_time += t.elapsed();
                 return Ok(());
             }
             self.sumo.person_add_walk(
@@ -457,7 +502,7 @@ impl SumoWorld {
                 self.params.pedestrian.v_walk,
             )
         };
-        self.stats.control_time += t.elapsed();
+        self.stats.spawn_time += t.elapsed();
         res?;
         self.persons.insert(pid, id);
         Ok(())
@@ -537,7 +582,7 @@ impl SumoWorld {
         let t = Instant::now();
         let map = self.map.clone();
         let gone = &self.gone;
-        let st = self.sumo.read_all("ego", |id| gone.contains(id))?;
+        let st = self.sumo.read_all("ego", &|id| gone.contains(id))?;
         let car_len = map.vtypes.car.length;
         let mut present: Vec<Car> = Vec::with_capacity(st.vehicles.len());
         for (vid, p) in &st.vehicles {
@@ -628,11 +673,7 @@ impl SumoWorld {
 
     fn evaluate_outcome(&mut self) -> Result<Outcome> {
         let t = Instant::now();
-        let hit = self
-            .sumo
-            .collisions()?
-            .into_iter()
-            .find(|c| c.collider == "ego" || c.victim == "ego");
+        let hit = self.sumo.collisions_with("ego")?;
         let sumo_hit = hit.is_some();
         if let Some(c) = hit
             && self.last_collision.is_none()
@@ -756,8 +797,7 @@ impl World for SumoWorld {
         })?;
         self.stats.load_time += t.elapsed();
         self.stats.episodes += 1;
-        self.car_decel = self.sumo.vtype_decel("car")?;
-        self.car_min_gap = self.sumo.vtype_min_gap("car")?;
+        (self.car_decel, self.car_min_gap) = self.sumo.vtype_decel_min_gap("car")?;
         let map = self.map.clone();
         for &r in &map.car_routes {
             let route = &map.routes[r];
