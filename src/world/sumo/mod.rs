@@ -691,13 +691,34 @@ impl SumoWorld {
         if sumo_hit != box_hit {
             self.stats.collision_disagreements += 1;
             if self.log_disagreements {
+                let ego = self.scene.ego_box(&self.map);
+                let with = self
+                    .scene
+                    .cars
+                    .iter()
+                    .find(|c| ego.overlaps(&Scene::car_box(&self.map, c)))
+                    .map(|c| format!(" with car {} at ({:.2}, {:.2})", c.id, c.pos.x, c.pos.y))
+                    .or_else(|| {
+                        self.scene
+                            .pedestrians
+                            .iter()
+                            .find(|p| ego.overlaps(&Scene::pedestrian_box(&self.map, p)))
+                            .map(|p| {
+                                format!(
+                                    " with pedestrian {} at ({:.2}, {:.2})",
+                                    p.id, p.pos.x, p.pos.y
+                                )
+                            })
+                    })
+                    .unwrap_or_default();
                 eprintln!(
-                    "sumo: collision disagreement at step {} (SUMO {}, box test {}), ego at ({:.2}, {:.2})",
+                    "sumo: collision disagreement at step {} (SUMO {}, box test {}{with}), ego at ({:.2}, {:.2}) speed {:.1}",
                     self.scene.step,
                     if sumo_hit { "collision" } else { "none" },
                     if box_hit { "overlap" } else { "none" },
                     self.scene.ego.pos.x,
-                    self.scene.ego.pos.y
+                    self.scene.ego.pos.y,
+                    self.scene.ego.speed
                 );
             }
         }
