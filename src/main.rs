@@ -396,10 +396,16 @@ fn eval_sumo(
             "--workers must be at least 1".into(),
         ));
     }
-    // Fail early, in this process, when the map or SUMO is missing.
-    map.load(&Params::default())?;
-    if !sumo.options()?.cpp {
-        safeturn::world::sumo::Sumo::open(safeturn::world::sumo::Backend::Libsumo)?;
+    // Fail early, in this process, when the map, SUMO or a scenario's configuration is broken
+    // (otherwise every episode would fail in the workers).
+    {
+        let params = Params::default();
+        let m = Arc::new(map.load(&params)?);
+        let mut w = SumoWorld::new(m, params, scenarios[0].clone(), sumo.options()?)?;
+        for sc in &scenarios {
+            w.set_scenario(sc.clone());
+            w.reset(0)?;
+        }
     }
     let mut args = vec![
         "--net".to_string(),
@@ -438,6 +444,14 @@ fn eval_sumo(
     let plain: Vec<EvalRecord> = records.iter().map(|r| r.record.clone()).collect();
     print!("{}", eval::format_table(&plain));
     for r in &records {
+        if r.failed > 0
+            && let Some(e) = episodes_file
+                .as_deref()
+                .and_then(|p| batch::read_failures(p, &r.record.scenario).ok())
+                .and_then(|v| v.into_iter().next())
+        {
+            println!("{}: first failure: {e}", r.record.scenario);
+        }
         if r.failed > 0 || r.collision_disagreements > 0 {
             println!(
                 "{}: {} failed episodes, {} steps where SUMO's collision report and the box test disagreed",

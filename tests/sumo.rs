@@ -230,6 +230,27 @@ fn broken_sumocfg_is_a_clear_error() {
         e.contains("absent.sumocfg") && e.contains("does not exist"),
         "{e}"
     );
+    // A batch refuses to start on it, with the same message.
+    let out = Command::new(bin())
+        .args([
+            "eval",
+            "--world",
+            "sumo",
+            "--scenario",
+            "a",
+            "--episodes",
+            "2",
+        ])
+        .arg("--sumocfg")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("broken.sumocfg") && err.contains("no_such.net.xml"),
+        "{err}"
+    );
     // SUMO is usable again afterwards.
     let mut w = world(empty(), SumoOptions::default());
     w.reset(1).unwrap();

@@ -322,6 +322,23 @@ pub fn read_done(
     Ok(done)
 }
 
+/// The error messages of failed episodes of a scenario in an episodes file.
+pub fn read_failures(path: &Path, scenario: &str) -> Result<Vec<String>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    Ok(text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<EpisodeRecord>(l).ok())
+        .filter(|r| r.scenario == scenario && r.outcome == BatchOutcome::Failed)
+        .map(|r| {
+            format!(
+                "episode {}: {}",
+                r.episode,
+                r.error.unwrap_or_else(|| "no message".into())
+            )
+        })
+        .collect())
+}
+
 /// Evaluates one (scenario, policy) pair on SUMO with `workers` worker processes.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate(
