@@ -404,6 +404,20 @@ fn a_crashing_episode_is_retried_then_failed_and_a_batch_resumes() {
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(summary[0]["failed"], 1);
 
+    // A hung worker is killed after the episode timeout and its episode retried, then failed.
+    let hung = dir.path().join("hung.json");
+    let status = eval_cmd(&hung, 2, 4)
+        .env("SAFETURN_SUMO_HANG_EPISODES", "1")
+        .env("SAFETURN_SUMO_EPISODE_TIMEOUT_S", "3")
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let recs = episodes(&dir.path().join("hung.episodes.jsonl"));
+    assert_eq!(recs.len(), 4);
+    let failed: Vec<_> = recs.iter().filter(|r| r["outcome"] == "failed").collect();
+    assert_eq!(failed.len(), 1);
+    assert_eq!(failed[0]["episode"], 1);
+
     // A failed episode is run again by a resumed batch (here without the crash).
     assert!(eval_cmd(&out, 2, 6).status().unwrap().success());
     let summary: serde_json::Value =

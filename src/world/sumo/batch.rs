@@ -7,15 +7,15 @@
 //! Every episode's seed comes from (run seed, scenario, episode), so the results do not depend
 //! on the number of workers. Each finished episode is appended (and flushed) to a JSONL file;
 //! a batch started again skips the episodes already there. A worker that dies (SUMO crash,
-//! kill) loses only the episode it was running: that one is retried once on a fresh worker and
-//! then recorded as `failed`, and the batch goes on.
+//! kill, or no answer within the episode timeout) loses only the episode it was running: that
+//! one is retried once on a fresh worker and then recorded as `failed`, and the batch goes on.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::{Arc, Mutex, mpsc};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
@@ -36,6 +36,9 @@ pub const MARKER: &str = "@@safeturn-result ";
 
 /// Test hook: a worker aborts (as a SUMO crash would) when it is given one of these episodes.
 pub const CRASH_ENV: &str = "SAFETURN_SUMO_CRASH_EPISODES";
+
+/// Test hook: a worker hangs when it is given one of these episodes.
+pub const HANG_ENV: &str = "SAFETURN_SUMO_HANG_EPISODES";
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Task {
@@ -119,11 +122,14 @@ pub fn episodes_path(out: &Path) -> PathBuf {
 
 /// Runs the worker protocol on stdin/stdout until stdin closes.
 pub fn worker_main(map: Arc<Map>, params: Params, opts: SumoOptions) -> Result<()> {
-    let crash: Vec<u64> = std::env::var(CRASH_ENV)
-        .unwrap_or_default()
-        .split(',')
-        .filter_map(|s| s.trim().parse().ok())
-        .collect();
+    let episodes_of = |var: &str| -> Vec<u64> {
+        std::env::var(var)
+            .unwrap_or_default()
+            .split(',')
+            .filter_map(|s| s.trim().parse().ok())
+            .collect()
+    };
+    let (crash, hang) = (episodes_of(CRASH_ENV), episodes_of(HANG_ENV));
     let stdin = std::io::stdin();
     let mut world: Option<SumoWorld> = None;
     for line in stdin.lock().lines() {
@@ -136,6 +142,12 @@ pub fn worker_main(map: Arc<Map>, params: Params, opts: SumoOptions) -> Result<(
         if crash.contains(&task.episode) {
             eprintln!("worker: aborting on episode {} ({CRASH_ENV})", task.episode);
             std::process::abort();
+        }
+        if hang.contains(&task.episode) {
+            eprintln!("worker: hanging on episode {} ({HANG_ENV})", task.episode);
+            loop {
+                std::thread::sleep(Duration::from_secs(3600));
+            }
         }
         let result = run_task(&map, &params, &opts, &mut world, &task);
         let r = match result {
@@ -217,8 +229,21 @@ impl WorkerSpec {
     }
 }
 
+/// A worker that gives no answer for this long is taken for hung and killed (its episode is
+/// then retried like a crashed one). `SAFETURN_SUMO_EPISODE_TIMEOUT_S` overrides it.
+const EPISODE_TIMEOUT: Duration = Duration::from_secs(300);
+
+fn episode_timeout() -> Duration {
+    std::env::var("SAFETURN_SUMO_EPISODE_TIMEOUT_S")
+        .ok()
+        .and_then(|s| s.parse::<f64>().ok())
+        .filter(|s| *s > 0.0)
+        .map(Duration::from_secs_f64)
+        .unwrap_or(EPISODE_TIMEOUT)
+}
+
 struct Worker {
-    child: Child,
+    child: Arc<Mutex<Child>>,
     stdin: ChildStdin,
     stdout: BufReader<ChildStdout>,
 }
@@ -247,14 +272,30 @@ impl Worker {
         let stdin = child.stdin.take().expect("piped stdin");
         let stdout = BufReader::new(child.stdout.take().expect("piped stdout"));
         Ok(Worker {
-            child,
+            child: Arc::new(Mutex::new(child)),
             stdin,
             stdout,
         })
     }
 
-    /// Sends a task and waits for its result; `None` when the worker died.
+    /// Sends a task and waits for its result; `None` when the worker died (or hung and was
+    /// killed).
     fn run(&mut self, task: &Task) -> Option<TaskResult> {
+        let (done, watch) = mpsc::channel::<()>();
+        let child = self.child.clone();
+        let timeout = episode_timeout();
+        let watchdog = std::thread::spawn(move || {
+            if let Err(mpsc::RecvTimeoutError::Timeout) = watch.recv_timeout(timeout) {
+                let _ = child.lock().unwrap().kill();
+            }
+        });
+        let r = self.exchange(task);
+        let _ = done.send(());
+        let _ = watchdog.join();
+        r
+    }
+
+    fn exchange(&mut self, task: &Task) -> Option<TaskResult> {
         let line = serde_json::to_string(task).ok()?;
         writeln!(self.stdin, "{line}").ok()?;
         self.stdin.flush().ok()?;
@@ -276,17 +317,16 @@ impl Worker {
         }
     }
 
-    fn kill(mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+    fn kill(self) {
+        let mut c = self.child.lock().unwrap();
+        let _ = c.kill();
+        let _ = c.wait();
     }
 
     fn finish(self) {
-        let Worker {
-            mut child, stdin, ..
-        } = self;
+        let Worker { child, stdin, .. } = self;
         drop(stdin); // EOF: the worker closes SUMO and exits
-        let _ = child.wait();
+        let _ = child.lock().unwrap().wait();
     }
 }
 
