@@ -157,18 +157,39 @@ fn empty_scenario_goal_in_the_same_steps_as_the_mirror() {
 }
 
 fn trajectory(w: &mut SumoWorld, seed: u64) -> Vec<(u32, u32, [f64; 4])> {
-    use safeturn::policy::PolicyKind;
+    use safeturn::belief::UpdaterKind;
+    use safeturn::eval::Controller;
+    use safeturn::policy::{PolicyContext, PolicyKind};
+    use safeturn::sensor::Sensor;
     let params = Params::default();
-    let mut pol = PolicyKind::RuleBased.build();
+    let mut pol = PolicyKind::RuleBased
+        .build(&PolicyContext::default())
+        .unwrap();
+    let mut sensor = Sensor::new(w.scenario().sensor).unwrap();
+    let mut upd = UpdaterKind::Previous.build();
+    let ctl = Controller {
+        sensor: &mut sensor,
+        updater: upd.as_mut(),
+        policy: pol.as_mut(),
+    };
     let mut out = Vec::new();
-    safeturn::eval::run_episode(w, pol.as_mut(), &params, seed, |scene, a| {
+    safeturn::eval::run_episode(w, ctl, &params, seed, |v| {
+        let scene = v.truth;
         let e = &scene.ego;
-        out.push((scene.step, 0, [e.pos.x, e.pos.y, e.speed, a as f64]));
+        out.push((scene.step, 0, [e.pos.x, e.pos.y, e.speed, v.action as f64]));
         for c in &scene.cars {
             out.push((scene.step, c.id, [c.pos.x, c.pos.y, c.heading, c.speed]));
         }
         for p in &scene.pedestrians {
             out.push((scene.step, p.id, [p.pos.x, p.pos.y, p.heading, p.speed]));
+        }
+        // What the noisy sensor reported is part of the trajectory too.
+        for c in &v.observation.scene.cars {
+            out.push((
+                scene.step,
+                1000 + c.id,
+                [c.pos.x, c.pos.y, c.heading, c.speed],
+            ));
         }
     })
     .unwrap();
@@ -473,15 +494,18 @@ fn a_single_run_writes_sumo_outputs() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}");
     assert!(
-        text.contains("scenario e policy rule-based seed 1 episode 0:"),
+        text.contains("scenario e policy rule-based") && text.contains("seed 1 episode 0:"),
         "{text}"
     );
     let fcd = std::fs::read_to_string(&fcd).unwrap();
-    let steps = std::fs::read_to_string(&trace)
+    let mut steps: Vec<String> = std::fs::read_to_string(&trace)
         .unwrap()
         .lines()
-        .filter(|l| l.contains(",ego,"))
-        .count();
+        .skip(1)
+        .filter_map(|l| l.split(',').next().map(str::to_string))
+        .collect();
+    steps.dedup();
+    let steps = steps.len();
     // One FCD time step per simulated step, the ego in them.
     assert!(fcd.matches("<timestep").count() >= steps, "{steps}");
     assert!(fcd.contains("id=\"ego\""));

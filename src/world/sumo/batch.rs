@@ -20,14 +20,16 @@ use std::time::{Duration, Instant};
 use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
 
+use crate::belief::UpdaterKind;
 use crate::error::{Error, Result};
-use crate::eval::{EpisodeResult, EvalRecord, run_episode, summarize};
+use crate::eval::{Controller, EpisodeResult, EvalRecord, run_episode, summarize};
 use crate::map::Map;
 use crate::params::Params;
-use crate::policy::PolicyKind;
+use crate::policy::{PolicyContext, PolicyKind};
 use crate::scenario::Scenario;
 use crate::scene::Outcome;
 use crate::seed::episode_seed;
+use crate::sensor::Sensor;
 
 use super::{SumoOptions, SumoWorld};
 
@@ -44,6 +46,7 @@ pub const HANG_ENV: &str = "SAFETURN_SUMO_HANG_EPISODES";
 pub struct Task {
     pub scenario: String,
     pub policy: String,
+    pub updater: String,
     pub episode: u64,
     /// The episode's seed (from the run seed, scenario and episode index).
     pub seed: u64,
@@ -90,6 +93,8 @@ pub struct TaskResult {
 pub struct EpisodeRecord {
     pub scenario: String,
     pub policy: String,
+    #[serde(default = "default_updater")]
+    pub updater: String,
     pub world: String,
     pub seed: u64,
     pub episode: u64,
@@ -102,6 +107,13 @@ pub struct EpisodeRecord {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub collision: Option<String>,
 }
+
+fn default_updater() -> String {
+    UpdaterKind::Previous.name().to_string()
+}
+
+/// Builds the policies' context (the P_S table of a policy that needs one) in a worker.
+pub type ContextFn<'a> = &'a dyn Fn(PolicyKind) -> Result<PolicyContext>;
 
 /// The evaluation record of a SUMO batch: the mirror's fields plus the failed episodes.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -121,7 +133,12 @@ pub fn episodes_path(out: &Path) -> PathBuf {
 }
 
 /// Runs the worker protocol on stdin/stdout until stdin closes.
-pub fn worker_main(map: Arc<Map>, params: Params, opts: SumoOptions) -> Result<()> {
+pub fn worker_main(
+    map: Arc<Map>,
+    params: Params,
+    opts: SumoOptions,
+    context: ContextFn<'_>,
+) -> Result<()> {
     let episodes_of = |var: &str| -> Vec<u64> {
         std::env::var(var)
             .unwrap_or_default()
@@ -132,6 +149,7 @@ pub fn worker_main(map: Arc<Map>, params: Params, opts: SumoOptions) -> Result<(
     let (crash, hang) = (episodes_of(CRASH_ENV), episodes_of(HANG_ENV));
     let stdin = std::io::stdin();
     let mut world: Option<SumoWorld> = None;
+    let mut contexts: Vec<(PolicyKind, PolicyContext)> = Vec::new();
     for line in stdin.lock().lines() {
         let line = line.map_err(|e| Error::Other(format!("worker stdin: {e}")))?;
         if line.trim().is_empty() {
@@ -149,7 +167,15 @@ pub fn worker_main(map: Arc<Map>, params: Params, opts: SumoOptions) -> Result<(
                 std::thread::sleep(Duration::from_secs(3600));
             }
         }
-        let result = run_task(&map, &params, &opts, &mut world, &task);
+        let result = run_task(
+            &map,
+            &params,
+            &opts,
+            &mut world,
+            &mut contexts,
+            context,
+            &task,
+        );
         let r = match result {
             Ok(r) => r,
             Err(e) => TaskResult {
@@ -178,10 +204,18 @@ fn run_task(
     params: &Params,
     opts: &SumoOptions,
     world: &mut Option<SumoWorld>,
+    contexts: &mut Vec<(PolicyKind, PolicyContext)>,
+    context: ContextFn<'_>,
     task: &Task,
 ) -> Result<TaskResult> {
     let scenario = Scenario::get(&task.scenario)?;
     let policy = PolicyKind::parse(&task.policy)?;
+    let updater = UpdaterKind::parse(&task.updater)?;
+    if !contexts.iter().any(|(p, _)| *p == policy) {
+        contexts.push((policy, context(policy)?));
+    }
+    let ctx = &contexts.iter().find(|(p, _)| *p == policy).unwrap().1;
+    let mut sensor = Sensor::new(scenario.sensor)?;
     let w = match world {
         Some(w) => {
             w.set_scenario(scenario);
@@ -196,8 +230,14 @@ fn run_task(
     };
     w.log_disagreements = false;
     let before = w.stats().collision_disagreements;
-    let mut pol = policy.build();
-    let (outcome, steps) = run_episode(w, pol.as_mut(), params, task.seed, |_, _| {})?;
+    let mut upd = updater.build();
+    let mut pol = policy.build(ctx)?;
+    let ctl = Controller {
+        sensor: &mut sensor,
+        updater: upd.as_mut(),
+        policy: pol.as_mut(),
+    };
+    let (outcome, steps) = run_episode(w, ctl, params, task.seed, |_| {})?;
     Ok(TaskResult {
         episode: task.episode,
         outcome: outcome.into(),
@@ -336,6 +376,7 @@ pub fn read_done(
     path: &Path,
     scenario: &str,
     policy: &str,
+    updater: &str,
     seed: u64,
 ) -> Result<BTreeMap<u64, EpisodeRecord>> {
     let mut done = BTreeMap::new();
@@ -352,6 +393,7 @@ pub fn read_done(
         // A failed episode is not a finished one: a resumed batch runs it again.
         if r.scenario == scenario
             && r.policy == policy
+            && r.updater == updater
             && r.seed == seed
             && r.world == "sumo"
             && r.outcome != BatchOutcome::Failed
@@ -385,6 +427,7 @@ pub fn evaluate(
     spec: &WorkerSpec,
     scenario: &Scenario,
     policy: PolicyKind,
+    updater: UpdaterKind,
     episodes: u64,
     seed: u64,
     workers: usize,
@@ -398,7 +441,7 @@ pub fn evaluate(
     }
     let start = Instant::now();
     let mut done = match episodes_file {
-        Some(p) => read_done(p, scenario.name, policy.name(), seed)?,
+        Some(p) => read_done(p, scenario.name, policy.name(), updater.name(), seed)?,
         None => BTreeMap::new(),
     };
     done.retain(|&e, _| e < episodes);
@@ -410,6 +453,7 @@ pub fn evaluate(
                 Task {
                     scenario: scenario.name.to_string(),
                     policy: policy.name().to_string(),
+                    updater: updater.name().to_string(),
                     episode,
                     seed: episode_seed(seed, scenario.name, episode),
                 },
@@ -449,7 +493,11 @@ pub fn evaluate(
         let tx = tx.clone();
         let spec = spec.clone();
         let spawn_error = spawn_error.clone();
-        let (sc, pol) = (scenario.name.to_string(), policy.name().to_string());
+        let (sc, pol, upd) = (
+            scenario.name.to_string(),
+            policy.name().to_string(),
+            updater.name().to_string(),
+        );
         handles.push(std::thread::spawn(move || {
             let mut worker: Option<Worker> = None;
             loop {
@@ -469,6 +517,7 @@ pub fn evaluate(
                 let record = |outcome, steps, disagreements, error, collision| EpisodeRecord {
                     scenario: sc.clone(),
                     policy: pol.clone(),
+                    updater: upd.clone(),
                     world: "sumo".into(),
                     seed,
                     episode: task.episode,
@@ -540,7 +589,7 @@ pub fn evaluate(
         });
     }
     let records: Vec<EpisodeRecord> = done.into_values().collect();
-    let summary = summarize_records(&records, scenario, policy, episodes, seed, start);
+    let summary = summarize_records(&records, scenario, policy, updater, episodes, seed, start);
     Ok((records, summary))
 }
 
@@ -549,6 +598,7 @@ pub fn summarize_records(
     records: &[EpisodeRecord],
     scenario: &Scenario,
     policy: PolicyKind,
+    updater: UpdaterKind,
     episodes: u64,
     seed: u64,
     start: Instant,
@@ -574,6 +624,7 @@ pub fn summarize_records(
         record: EvalRecord {
             scenario: scenario.name.to_string(),
             policy: policy.name().to_string(),
+            updater: updater.name().to_string(),
             world: "sumo".into(),
             episodes,
             seed,

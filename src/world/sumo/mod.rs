@@ -25,10 +25,12 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{Error, Result};
 use crate::geometry::{Vec2, unit, v2, wrap_angle};
 use crate::map::{LaneKind, Map, RouteId};
+use crate::obstacles::{Side, building, random_width};
 use crate::params::Params;
-use crate::scenario::{InitialCars, InitialPedestrians, Scenario};
+use crate::scenario::{InitialCars, InitialPedestrians, ObstacleSpec, Scenario};
 use crate::scene::{Car, EgoState, EntityId, Outcome, Pedestrian, Scene};
 use crate::seed::{Stream, rng, splitmix64};
+use crate::world::mirror::OCCLUDED_START_TRIES;
 
 use super::World;
 pub use api::SumoApi;
@@ -520,6 +522,14 @@ impl SumoWorld {
         Ok(())
     }
 
+    /// A building of the scenario (an occluder for the sensor; SUMO does not know it).
+    fn place_building(&mut self, side: Side) -> Result<()> {
+        let width = random_width(&mut self.rng, &self.scenario.obstacle_widths)?;
+        let b = building(&self.map, side, width)?;
+        self.scene.obstacles.push(b);
+        Ok(())
+    }
+
     /// The mirror's initial scene, with the same random draws.
     fn initial_scene(&mut self) -> Result<()> {
         match self.scenario.initial_cars.clone() {
@@ -530,9 +540,27 @@ impl SumoWorld {
                     Error::Other(format!("scenario route {id} is not in the route file"))
                 })?;
                 let route = &self.map.routes[r];
-                let span = (route.stop_line_s - route.window_entry_s).floor() as u32;
-                let s = route.window_entry_s + f64::from(self.rng.random_range(0..=span));
+                let (entry, span) = (
+                    route.window_entry_s,
+                    (route.stop_line_s - route.window_entry_s).floor() as u32,
+                );
+                let mut s = entry + f64::from(self.rng.random_range(0..=span));
                 let v = f64::from(self.rng.random_range(speeds.0..=speeds.1));
+                if self.scenario.obstacles == ObstacleSpec::OnCarSide {
+                    // The mirror's occluded start (scenario b), with the same draws.
+                    self.place_building(Side::of_route(&self.map, r)?)?;
+                    let visible = |w: &Self, s: f64| {
+                        crate::sensor::visible(&w.map, &w.scene, w.map.routes[r].pose(s).0)
+                    };
+                    let mut tries = 0;
+                    while visible(self, s) && tries < OCCLUDED_START_TRIES {
+                        s = entry + f64::from(self.rng.random_range(0..=span));
+                        tries += 1;
+                    }
+                    if visible(self, s) {
+                        s = entry;
+                    }
+                }
                 self.add_car(r, s, v)?;
             }
             InitialCars::Random => {
@@ -554,6 +582,22 @@ impl SumoWorld {
                     }
                 }
             }
+        }
+        match self.scenario.obstacles {
+            ObstacleSpec::None => {}
+            ObstacleSpec::OnCarSide => {
+                if self.scene.obstacles.is_empty() {
+                    return Err(Error::InvalidArgument(format!(
+                        "scenario {}: a building on the car's side needs exactly one initial car",
+                        self.scenario.name
+                    )));
+                }
+            }
+            ObstacleSpec::Random => match self.rng.random_range(0..3u32) {
+                0 => {}
+                1 => self.place_building(Side::West)?,
+                _ => self.place_building(Side::East)?,
+            },
         }
         match self.scenario.initial_pedestrians {
             InitialPedestrians::None => {}

@@ -1,0 +1,38 @@
+//! The safe rule-based policy (paper §IV-B): the rule-based action when the model checker
+//! deems it safe, otherwise the safest action.
+
+use super::{Policy, RuleBased};
+use crate::belief::Belief;
+use crate::checker::{SharedTable, safe_actions, safest_action};
+use crate::map::Map;
+use crate::params::Params;
+
+pub struct SafeRuleBased {
+    pub table: SharedTable,
+    rule: RuleBased,
+}
+
+impl SafeRuleBased {
+    pub fn new(table: SharedTable) -> Self {
+        SafeRuleBased {
+            table,
+            rule: RuleBased,
+        }
+    }
+}
+
+impl Policy for SafeRuleBased {
+    fn name(&self) -> &'static str {
+        "safe-rule-based"
+    }
+
+    fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
+        let a = self.rule.act(map, params, belief);
+        let ps = self.table.ps_scene(map, belief.most_likely());
+        if safe_actions(&ps, self.table.meta.checker.threshold)[a] {
+            a
+        } else {
+            safest_action(&ps)
+        }
+    }
+}
