@@ -11,6 +11,8 @@ use safeturn::eval::{self, Controller, EvalRecord};
 use safeturn::map::Map;
 use safeturn::params::Params;
 use safeturn::policy::{PolicyContext, PolicyKind};
+use safeturn::rl::dqn::{self, TrainConfig};
+use safeturn::rl::model::QNet;
 use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
 use safeturn::sensor::Sensor;
@@ -46,28 +48,72 @@ impl MapArgs {
 
 #[derive(Args, Clone)]
 struct TableArgs {
-    /// Grid of the model checker: paper (2 m, 2 m/s, pedestrians 1 m) or coarse (for tests).
+    /// Grid of the model checker: paper (2 m, 2 m/s, pedestrians 1 m), coarse (4 m, 5 m/s,
+    /// 2.5 m) or tiny (8 m, 5 m/s, 5 m; small enough to export).
     #[arg(long, default_value = "paper")]
     resolution: String,
+    /// Appearance probability of a car per model step (default: the checker's).
+    #[arg(long)]
+    car_birth: Option<f64>,
+    /// Appearance probability of a pedestrian per model step (default: the checker's).
+    #[arg(long)]
+    ped_birth: Option<f64>,
     /// Directory of cached P_S tables.
     #[arg(long, default_value_os_t = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("cache"))]
     tables: PathBuf,
+    /// Directory of the trained Q-networks (safe-rl.json, rl.json).
+    #[arg(long, default_value_os_t = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models"))]
+    models: PathBuf,
 }
 
 impl TableArgs {
+    /// The same options for a SUMO worker process.
+    fn worker_args(&self) -> Vec<String> {
+        let mut a = vec![
+            "--resolution".to_string(),
+            self.resolution.clone(),
+            "--tables".into(),
+            self.tables.display().to_string(),
+            "--models".into(),
+            self.models.display().to_string(),
+        ];
+        if let Some(p) = self.car_birth {
+            a.extend(["--car-birth".into(), p.to_string()]);
+        }
+        if let Some(p) = self.ped_birth {
+            a.extend(["--ped-birth".into(), p.to_string()]);
+        }
+        a
+    }
+
     fn checker(&self) -> Result<CheckerParams> {
         let res = match self.resolution.as_str() {
             "paper" => Resolution::PAPER,
             "coarse" => Resolution::COARSE,
+            "tiny" => Resolution {
+                pos: 8.0,
+                vel: 5.0,
+                ped_pos: 5.0,
+            },
             other => {
                 return Err(Error::InvalidArgument(format!(
-                    "unknown resolution '{other}'; valid: paper, coarse"
+                    "unknown resolution '{other}'; valid: paper, coarse, tiny"
                 )));
             }
         };
+        let d = CheckerParams::default();
+        let birth = |p: Option<f64>, default: f64, flag: &str| match p {
+            Some(p) if !(0.0..=1.0).contains(&p) => Err(Error::InvalidArgument(format!(
+                "--{flag} must be a probability, got {p}"
+            ))),
+            Some(p) => Ok(p),
+            None => Ok(default),
+        };
         Ok(CheckerParams {
             res,
-            ..CheckerParams::default()
+            car_birth: birth(self.car_birth, d.car_birth, "car-birth")?,
+            ped_birth: birth(self.ped_birth, d.ped_birth, "ped-birth")?,
+            ..d
         })
     }
 
@@ -78,9 +124,26 @@ impl TableArgs {
         params: &Params,
         policies: &[PolicyKind],
     ) -> Result<PolicyContext> {
-        if !policies.iter().any(|p| p.needs_table()) {
-            return Ok(PolicyContext::default());
+        let mut ctx = PolicyContext::default();
+        for p in policies {
+            let Some(name) = p.model_name() else { continue };
+            let net = Arc::new(QNet::load(
+                &self.models.join(format!("{name}.json")),
+                &params.ego_actions,
+            )?);
+            match p {
+                PolicyKind::SafeRl => ctx.safe_rl = Some(net),
+                _ => ctx.rl = Some(net),
+            }
         }
+        if policies.iter().any(|p| p.needs_table()) {
+            ctx.table = Some(self.table(map, params)?);
+        }
+        Ok(ctx)
+    }
+
+    /// The P_S table at this resolution, loaded from the cache or built.
+    fn table(&self, map: &Map, params: &Params) -> Result<checker::SharedTable> {
         let checker = self.checker()?;
         let cached = PsTable::cache_path(&self.tables, map, params, &checker)?.exists();
         if !cached {
@@ -90,9 +153,7 @@ impl TableArgs {
             );
         }
         let (table, _) = PsTable::load_or_build(&self.tables, map, params, &checker, true)?;
-        Ok(PolicyContext {
-            table: Some(std::sync::Arc::new(table)),
-        })
+        Ok(Arc::new(table))
     }
 }
 
@@ -131,11 +192,96 @@ enum Command {
         #[command(flatten)]
         table: TableArgs,
     },
+    /// Train a Q-network on the canonical scenario (double DQN): masked (safe RL, within A_safe
+    /// of the P_S table, reward 1 at the goal) or plain (reward -1 collision, +1 goal). Writes
+    /// NAME.json (the best network by evaluation), NAME.last.json, NAME.curve.csv,
+    /// NAME.curve.svg and NAME.train.json (settings, wall time, figures).
+    #[command(group = clap::ArgGroup::new("mode").required(true).args(["masked", "plain"]))]
+    Train {
+        /// Masked (safe-RL) training.
+        #[arg(long)]
+        masked: bool,
+        /// Plain RL training, no mask.
+        #[arg(long)]
+        plain: bool,
+        /// Training decisions (environment transitions).
+        #[arg(long, default_value_t = 300_000)]
+        steps: u64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output path without extension, e.g. models/safe-rl.
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 5e-4)]
+        lr: f32,
+        #[arg(long, default_value_t = 32)]
+        batch: usize,
+        /// Discount per decision.
+        #[arg(long, default_value_t = 0.95)]
+        gamma: f32,
+        #[arg(long, default_value_t = 400_000)]
+        buffer: usize,
+        /// Simulator steps (0.1 s) per training decision.
+        #[arg(long, default_value_t = 5)]
+        action_repeat: u32,
+        #[arg(long, default_value_t = 1)]
+        train_freq: u64,
+        /// Target-network copy period (gradient steps).
+        #[arg(long, default_value_t = 2000)]
+        target_update: u64,
+        /// Fraction of the steps over which ε decays linearly from 1 to 0.01.
+        #[arg(long, default_value_t = 0.5)]
+        eps_fraction: f64,
+        /// Prioritized replay (α 0.6, β 0.4, ε 1e-3).
+        #[arg(long)]
+        prioritized: bool,
+        /// Birth probability of a car and of a pedestrian per 0.1 s step.
+        #[arg(long, default_value_t = 0.1)]
+        birth: f64,
+        /// Reward of a collision (the goal gives +1).
+        #[arg(long, default_value_t = -1.0, allow_hyphen_values = true)]
+        collision_reward: f32,
+        /// Evaluations during training (evenly spaced, the last at the end).
+        #[arg(long, default_value_t = 20)]
+        evals: u64,
+        /// Episodes per evaluation.
+        #[arg(long, default_value_t = 200)]
+        eval_episodes: u64,
+        /// Threads of the periodic evaluation (training itself is single-threaded).
+        #[arg(long)]
+        threads: Option<usize>,
+        #[command(flatten)]
+        map: MapArgs,
+        #[command(flatten)]
+        table: TableArgs,
+    },
+    /// Redraw a learning curve (NAME.curve.csv) as SVG.
+    Plot {
+        #[arg(long)]
+        curve: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "learning curve")]
+        title: String,
+    },
     /// Build (or load from the cache) the model checker's P_S table and print its figures.
     Check {
         /// Rebuild even if a cached table exists.
         #[arg(long)]
         force: bool,
+        /// Export the model's part reachable from the ego's start (every car with no
+        /// pedestrian, every pedestrian with no car) in Storm's explicit format to DIR.
+        #[arg(long)]
+        export: Option<PathBuf>,
+        /// With --export: check the export with stormpy (scripts/setup-storm.sh) and compare.
+        #[arg(long, requires = "export")]
+        storm: bool,
+        /// Monte Carlo validation: follow the safest policy in the mirror from N sampled states.
+        #[arg(long)]
+        validate: Option<usize>,
+        /// Episodes per sampled state for --validate.
+        #[arg(long, default_value_t = 20)]
+        validate_episodes: u32,
         #[command(flatten)]
         map: MapArgs,
         #[command(flatten)]
@@ -288,6 +434,20 @@ impl SumoArgs {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Decision time of one policy call (decomposition, P_S lookups, Q evaluations) with 1 to
+    /// 10 cars and one pedestrian, one thread (the paper's Fig. 6).
+    Decision {
+        /// Calls per configuration.
+        #[arg(long, default_value_t = 2000)]
+        calls: u64,
+        /// Comma-separated policies to time.
+        #[arg(long, default_value = "safe-rl,rl")]
+        policy: String,
+        #[command(flatten)]
+        map: MapArgs,
+        #[command(flatten)]
+        table: TableArgs,
+    },
     /// Mirror simulator throughput with the rule-based ego: episodes/s and entity-steps/s.
     Mirror {
         #[arg(long, default_value = "e")]
@@ -479,9 +639,92 @@ fn run(cli: Cli) -> Result<()> {
             }
             Ok(())
         }
-        Command::Check { force, map, table } => {
+        Command::Train {
+            masked,
+            plain: _,
+            steps,
+            seed,
+            out,
+            lr,
+            batch,
+            gamma,
+            buffer,
+            action_repeat,
+            train_freq,
+            target_update,
+            eps_fraction,
+            prioritized,
+            birth,
+            collision_reward,
+            evals,
+            eval_episodes,
+            threads,
+            map,
+            table,
+        } => {
+            let mut cfg = TrainConfig::new(masked, steps, seed);
+            cfg.lr = lr;
+            cfg.batch = batch;
+            cfg.gamma = gamma;
+            cfg.buffer = buffer;
+            cfg.action_repeat = action_repeat;
+            cfg.train_freq = train_freq;
+            cfg.target_update = target_update;
+            cfg.eps_fraction = eps_fraction;
+            cfg.prioritized = prioritized.then(Default::default);
+            cfg.birth = birth;
+            cfg.collision_reward = collision_reward;
+            cfg.eval_every = (steps / evals.max(1)).max(1);
+            cfg.eval_episodes = eval_episodes.max(1);
+            cfg.validate()?;
+            let map = Arc::new(map.load(&params)?);
+            let ps = if masked {
+                Some(table.table(&map, &params)?)
+            } else {
+                None
+            };
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()
+                .map_err(|e| Error::Other(format!("thread pool: {e}")))?;
+            train_command(&map, &params, ps, &cfg, &out, &table, &pool)
+        }
+        Command::Plot { curve, out, title } => {
+            let c = safeturn::rl::plot::read_csv(&curve)?;
+            if c.is_empty() {
+                return Err(Error::InvalidArgument(format!(
+                    "{} has no rows",
+                    curve.display()
+                )));
+            }
+            std::fs::write(&out, safeturn::rl::plot::svg(&c, &title)).map_err(|e| {
+                Error::Write {
+                    path: out.clone(),
+                    source: e,
+                }
+            })?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Check {
+            force,
+            export,
+            storm,
+            validate,
+            validate_episodes,
+            map,
+            table,
+        } => {
             let map = map.load(&params)?;
             let checker = table.checker()?;
+            if let Some(dir) = export {
+                return export_and_compare(&map, &params, &checker, &dir, storm);
+            }
+            if let Some(n) = validate {
+                let map = Arc::new(map);
+                let (t, _) = PsTable::load_or_build(&table.tables, &map, &params, &checker, true)?;
+                return run_validation(&map, &params, &t, n, validate_episodes);
+            }
             let path = PsTable::cache_path(&table.tables, &map, &params, &checker)?;
             if path.exists() && !force {
                 let t = PsTable::load_or_build(&table.tables, &map, &params, &checker, false)?.0;
@@ -593,6 +836,20 @@ fn run(cli: Cli) -> Result<()> {
             bench_mirror(&map, &params, &sc, episodes)
         }
         Command::Bench {
+            what:
+                BenchCommand::Decision {
+                    calls,
+                    policy,
+                    map,
+                    table,
+                },
+        } => {
+            let policies = PolicyKind::parse_list(&policy)?;
+            let map = map.load(&params)?;
+            let ctx = table.context(&map, &params, &policies)?;
+            bench_decision(&map, &params, &policies, &ctx, calls)
+        }
+        Command::Bench {
             what: BenchCommand::Sensor { calls, map },
         } => {
             let map = map.load(&params)?;
@@ -667,12 +924,7 @@ fn eval_sumo(
         map.routes.display().to_string(),
     ];
     args.extend(sumo.worker_args());
-    args.extend([
-        "--resolution".into(),
-        table.resolution.clone(),
-        "--tables".into(),
-        table.tables.display().to_string(),
-    ]);
+    args.extend(table.worker_args());
     let episodes_file = out.as_deref().map(batch::episodes_path);
     let log = out
         .as_deref()
@@ -888,6 +1140,369 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
         }
     }
     Ok(())
+}
+
+fn export_and_compare(
+    map: &Map,
+    params: &Params,
+    checker: &CheckerParams,
+    dir: &std::path::Path,
+    storm: bool,
+) -> Result<()> {
+    use safeturn::checker::explicit::export_reachable;
+    let hidden = indicatif::ProgressBar::hidden();
+    let model = checker::Model::build(map, params, checker, &hidden);
+    let t0 = Instant::now();
+    let (v, sweeps, _, _) = checker::solve(&model, &hidden);
+    let factorized_s = t0.elapsed().as_secs_f64();
+    let g = &model.grid;
+    let mut initial = Vec::new();
+    for c in 0..g.n_car {
+        initial.push(g.state(g.ego_index(0, 0), c, g.ped_absent()));
+    }
+    for p in 0..g.n_ped - 1 {
+        initial.push(g.state(g.ego_index(0, 0), g.car_absent(), p));
+    }
+    let (mdp, init) = export_reachable(&model, &initial);
+    mdp.write_storm(dir, &init)?;
+    println!(
+        "exported {} states, {} transitions to {} (grid {} states; our factorized solve {:.3} s, {} sweeps)",
+        mdp.n_states(),
+        mdp.n_transitions(),
+        dir.display(),
+        g.n_states(),
+        factorized_s,
+        sweeps
+    );
+    let t0 = Instant::now();
+    let (oracle, osweeps) = mdp.reach_avoid(1e-12, 10_000_000);
+    let explicit_s = t0.elapsed().as_secs_f64();
+    let ours: Vec<f64> = mdp.origin.iter().map(|&st| v[st]).collect();
+    let diff = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    println!(
+        "explicit value iteration: {explicit_s:.3} s, {osweeps} sweeps; largest difference to the factorized solver {:.2e}",
+        diff(&ours, &oracle)
+    );
+    if !storm {
+        return Ok(());
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let python = std::env::var_os("SAFETURN_VENV")
+        .map_or_else(|| root.join(".venv"), PathBuf::from)
+        .join("bin/python");
+    let t0 = Instant::now();
+    let out = std::process::Command::new(&python)
+        .arg(root.join("scripts/storm_check.py"))
+        .arg(dir)
+        .output()
+        .map_err(|e| {
+            Error::Other(format!(
+                "cannot run {}: {e}; run scripts/setup-storm.sh",
+                python.display()
+            ))
+        })?;
+    let storm_wall = t0.elapsed().as_secs_f64();
+    if !out.status.success() {
+        return Err(Error::Other(format!(
+            "stormpy failed (install it with scripts/setup-storm.sh): {}",
+            String::from_utf8_lossy(&out.stderr)
+        )));
+    }
+    print!("{}", String::from_utf8_lossy(&out.stdout));
+    let text =
+        std::fs::read_to_string(dir.join("storm_values.txt")).map_err(|e| Error::io(dir, e))?;
+    let storm_v: Vec<f64> = text.lines().filter_map(|l| l.trim().parse().ok()).collect();
+    if storm_v.len() != mdp.n_states() {
+        return Err(Error::Other(format!(
+            "Storm returned {} values for {} states",
+            storm_v.len(),
+            mdp.n_states()
+        )));
+    }
+    println!(
+        "largest difference to Storm: factorized {:.2e}, explicit {:.2e}; wall time Storm (process, incl. parsing) {storm_wall:.3} s vs ours {:.3} s explicit / {factorized_s:.3} s factorized",
+        diff(&ours, &storm_v),
+        diff(&oracle, &storm_v),
+        explicit_s
+    );
+    Ok(())
+}
+
+fn run_validation(
+    map: &Arc<Map>,
+    params: &Params,
+    table: &PsTable,
+    n: usize,
+    episodes: u32,
+) -> Result<()> {
+    use safeturn::checker::validate::{calibration, validate};
+    let t0 = Instant::now();
+    let samples = validate(map, params, table, n, episodes, 3000, 7)?;
+    let rows = calibration(&samples, &[0.0, 0.5, 0.9, 0.99, 0.999, 1.0]);
+    println!(
+        "Monte Carlo validation: {n} sampled canonical states x {episodes} mirror episodes, safest policy, horizon 300 s ({:.1} s)",
+        t0.elapsed().as_secs_f64()
+    );
+    println!(
+        "{:>15} {:>7} {:>12} {:>18}",
+        "predicted P_S", "states", "mean P_S", "empirical ± se"
+    );
+    for r in rows {
+        println!(
+            "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4}",
+            r.lo, r.hi, r.states, r.predicted_mean, r.empirical, r.empirical_se
+        );
+    }
+    Ok(())
+}
+
+fn train_command(
+    map: &Arc<Map>,
+    params: &Params,
+    table: Option<checker::SharedTable>,
+    cfg: &TrainConfig,
+    out: &std::path::Path,
+    targs: &TableArgs,
+    pool: &rayon::ThreadPool,
+) -> Result<()> {
+    let with_ext = |ext: &str| {
+        let mut p = out.as_os_str().to_owned();
+        p.push(ext);
+        PathBuf::from(p)
+    };
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::Write {
+            path: dir.into(),
+            source: e,
+        })?;
+    }
+    let pb = indicatif::ProgressBar::new(cfg.steps);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} decisions ({per_sec}, eta {eta}) {msg}",
+        )
+        .expect("valid template"),
+    );
+    pb.set_prefix(if cfg.masked { "safe-rl" } else { "rl" });
+    let res = pool.install(|| {
+        dqn::train(map, params, table, cfg, |step, point| {
+            if step.is_multiple_of(1000) {
+                pb.set_position(step);
+            }
+            if let Some(p) = point {
+                pb.set_message(format!(
+                    "eval goal {:.2} coll {:.3} steps {:.0}",
+                    p.eval_goal, p.eval_collision, p.eval_steps
+                ));
+                let line = format!(
+                    "step {:>8} eps {:.3} loss {:.5} | train goal {:.2} coll {:.3} | eval goal {:.3} coll {:.3} timeout {:.3} steps {:.1} | {:.0} s",
+                    p.step, p.epsilon, p.loss, p.train_goal, p.train_collision, p.eval_goal,
+                    p.eval_collision, p.eval_timeout, p.eval_steps, p.wall_s
+                );
+                if pb.is_hidden() {
+                    eprintln!("{line}");
+                } else {
+                    pb.println(line);
+                }
+            }
+        })
+    })?;
+    pb.finish_and_clear();
+    res.best.save(&with_ext(".json"))?;
+    res.last.save(&with_ext(".last.json"))?;
+    safeturn::rl::plot::write_csv(&with_ext(".curve.csv"), &res.curve)?;
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let title = format!(
+        "{name}: {} training, {} decisions, seed {}, {:.0} s wall",
+        if cfg.masked {
+            "masked (safe RL)"
+        } else {
+            "plain RL"
+        },
+        cfg.steps,
+        cfg.seed,
+        res.wall_s
+    );
+    let svg_path = with_ext(".curve.svg");
+    std::fs::write(&svg_path, safeturn::rl::plot::svg(&res.curve, &title)).map_err(|e| {
+        Error::Write {
+            path: svg_path.clone(),
+            source: e,
+        }
+    })?;
+    let best = res.curve.iter().find(|p| p.step == res.best_step).copied();
+    let summary = serde_json::json!({
+        "settings": cfg,
+        "resolution": targs.resolution,
+        "wall_s": res.wall_s,
+        "decisions_per_s": res.decisions_per_s,
+        "threads": rayon::current_num_threads(),
+        "eval_threads": pool.current_num_threads(),
+        "best_step": res.best_step,
+        "best_eval": best,
+        "last_eval": res.curve.last(),
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+    });
+    eval::write_json_atomic(&with_ext(".train.json"), &summary)?;
+    println!(
+        "trained {} decisions in {:.1} s ({:.0} decisions/s); best at step {} (score {:.4}); wrote {}.{{json,last.json,curve.csv,curve.svg,train.json}}",
+        cfg.steps,
+        res.wall_s,
+        res.decisions_per_s,
+        res.best_step,
+        best.map_or(f64::NAN, |b| b.eval_score),
+        out.display()
+    );
+    Ok(())
+}
+
+/// A scene with `n_cars` cars spread over the car routes inside the window, one pedestrian on
+/// a crossing, as the belief sees it (routes unknown).
+fn decision_scene(map: &Map, n_cars: usize) -> safeturn::scene::Scene {
+    use safeturn::scene::{Car, EgoState, OnCrossing, Pedestrian, Scene};
+    let ego_route = map.ego();
+    let s0 = ego_route.stop_line_s - map.vtypes.ego.length / 2.0;
+    let (pos, heading) = ego_route.pose(s0);
+    let mut cars = Vec::new();
+    for i in 0..n_cars {
+        let r = map.car_routes[i % map.car_routes.len()];
+        let route = &map.routes[r];
+        let s = route.window_entry_s
+            + (route.stop_line_s - route.window_entry_s)
+                * ((i / map.car_routes.len()) as f64 + 1.0)
+                / 4.0;
+        let (p, h) = route.pose(s);
+        cars.push(Car {
+            id: i as u32 + 1,
+            pos: p,
+            heading: h,
+            speed: 5.0,
+            route: None,
+        });
+    }
+    let c = &map.crossings[0];
+    let s = c.path.length() / 3.0;
+    let (p, h) = c.path.to_world(s, 0.0);
+    Scene {
+        step: 0,
+        ego: EgoState {
+            s: s0,
+            speed: 3.0,
+            pos,
+            heading,
+        },
+        cars,
+        pedestrians: vec![Pedestrian {
+            id: 101,
+            pos: p,
+            heading: h,
+            speed: 1.0,
+            on: Some(OnCrossing {
+                crossing: 0,
+                s,
+                t: 0.0,
+                dir: 1.0,
+            }),
+        }],
+        obstacles: vec![],
+    }
+}
+
+fn bench_decision(
+    map: &Map,
+    params: &Params,
+    policies: &[PolicyKind],
+    ctx: &PolicyContext,
+    calls: u64,
+) -> Result<()> {
+    if calls == 0 {
+        return Err(Error::InvalidArgument("--calls must be at least 1".into()));
+    }
+    bench_network(calls.max(1000));
+    println!(
+        "decision time per policy call (decomposition, P_S lookups, Q evaluations), 1 thread, {calls} calls each"
+    );
+    println!(
+        "{:<16} {:>5} {:>5} {:>6} {:>12} {:>12} {:>10}",
+        "policy", "cars", "peds", "pairs", "mean µs", "median µs", "p99 µs"
+    );
+    for &pk in policies {
+        let mut pol = pk.build(ctx)?;
+        for n in 1..=10usize {
+            let belief = safeturn::belief::Belief::new(decision_scene(map, n));
+            let pairs = (n + 1) * 2;
+            let mut times = Vec::with_capacity(calls as usize);
+            let mut sink = 0usize;
+            for _ in 0..calls {
+                let t = Instant::now();
+                sink += pol.act(map, params, std::hint::black_box(&belief));
+                times.push(t.elapsed().as_secs_f64() * 1e6);
+            }
+            std::hint::black_box(sink);
+            times.sort_by(f64::total_cmp);
+            let mean = times.iter().sum::<f64>() / times.len() as f64;
+            println!(
+                "{:<16} {:>5} {:>5} {:>6} {:>12.2} {:>12.2} {:>10.1}",
+                pk.name(),
+                n,
+                1,
+                pairs,
+                mean,
+                times[times.len() / 2],
+                times[(times.len() * 99 / 100).min(times.len() - 1)]
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The hand-written network's own costs: one batch-1 forward pass, and one double-DQN
+/// training step on a batch of 32 (three batched forwards, backward, Adam).
+fn bench_network(calls: u64) {
+    use rand::{RngExt, SeedableRng};
+    use safeturn::rl::mlp::{Mlp, Q_LAYERS};
+    use safeturn::rl::replay::Transition;
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mlp = Mlp::<f32>::init(&Q_LAYERS, || r.random::<f64>());
+    let x: Vec<[f32; 12]> = (0..64)
+        .map(|_| std::array::from_fn(|_| 2.0 * r.random::<f32>() - 1.0))
+        .collect();
+    let mut out = [0f32; 4];
+    let t = Instant::now();
+    for i in 0..calls * 10 {
+        mlp.forward1(std::hint::black_box(&x[i as usize % 64]), &mut out);
+        std::hint::black_box(&out);
+    }
+    let fwd = t.elapsed().as_secs_f64() * 1e6 / (calls * 10) as f64;
+    let data: Vec<Transition> = (0..64)
+        .map(|i| Transition {
+            s: x[i],
+            a: (i % 4) as u8,
+            r: 0.0,
+            s2: x[(i + 1) % 64],
+            done: i % 9 == 0,
+            mask2: [true; 4],
+        })
+        .collect();
+    let mut learner = dqn::Learner::new(mlp, 1e-4, 0.95);
+    let w = vec![1.0f32; 32];
+    let t = Instant::now();
+    for k in 0..calls {
+        let batch: Vec<&Transition> = (0..32).map(|i| &data[(i + k as usize) % 64]).collect();
+        std::hint::black_box(learner.train_batch(&batch, &w));
+    }
+    let step = t.elapsed().as_secs_f64() * 1e6 / calls as f64;
+    println!(
+        "Q-network 12-32-32-32-32-4 (hand-written, f32): forward batch 1 {fwd:.2} µs; double-DQN train step, batch 32 {step:.1} µs"
+    );
 }
 
 fn print_check_stats(s: &checker::SolveStats) {
