@@ -16,7 +16,8 @@ use safeturn::rl::model::QNet;
 use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
 use safeturn::sensor::Sensor;
-use safeturn::world::{MirrorWorld, WorldKind};
+use safeturn::world::sumo::{SumoOptions, SumoWorld, batch};
+use safeturn::world::{MirrorWorld, World, WorldKind};
 
 #[derive(Parser)]
 #[command(
@@ -66,6 +67,25 @@ struct TableArgs {
 }
 
 impl TableArgs {
+    /// The same options for a SUMO worker process.
+    fn worker_args(&self) -> Vec<String> {
+        let mut a = vec![
+            "--resolution".to_string(),
+            self.resolution.clone(),
+            "--tables".into(),
+            self.tables.display().to_string(),
+            "--models".into(),
+            self.models.display().to_string(),
+        ];
+        if let Some(p) = self.car_birth {
+            a.extend(["--car-birth".into(), p.to_string()]);
+        }
+        if let Some(p) = self.ped_birth {
+            a.extend(["--ped-birth".into(), p.to_string()]);
+        }
+        a
+    }
+
     fn checker(&self) -> Result<CheckerParams> {
         let res = match self.resolution.as_str() {
             "paper" => Resolution::PAPER,
@@ -156,12 +176,17 @@ enum Command {
         episodes: u64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Worker threads (default: all cores). Results do not depend on it.
+        /// Mirror: worker threads (default: all cores). Results do not depend on it.
         #[arg(long)]
         threads: Option<usize>,
         /// JSON output: one record per (scenario, policy), rewritten after each pair.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// SUMO: worker processes, each owning one libsumo. Results do not depend on it.
+        #[arg(long, default_value_t = 2)]
+        workers: usize,
+        #[command(flatten)]
+        sumo: SumoArgs,
         #[command(flatten)]
         map: MapArgs,
         #[command(flatten)]
@@ -282,6 +307,20 @@ enum Command {
         #[arg(long)]
         trace: Option<PathBuf>,
         #[command(flatten)]
+        sumo: SumoArgs,
+        /// SUMO: floating-car-data output (SUMO's --fcd-output).
+        #[arg(long)]
+        fcd: Option<PathBuf>,
+        /// SUMO: SUMO's collision output (--collision-output).
+        #[arg(long)]
+        collisions: Option<PathBuf>,
+        /// SUMO: watch the episode in sumo-gui (needs a display).
+        #[arg(long)]
+        gui: bool,
+        /// SUMO: delay between GUI steps (ms).
+        #[arg(long, default_value_t = 100)]
+        gui_delay: u32,
+        #[command(flatten)]
         map: MapArgs,
         #[command(flatten)]
         table: TableArgs,
@@ -335,6 +374,62 @@ enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// Internal: one SUMO worker process of `eval --world sumo` (JSON lines on stdin/stdout).
+    #[command(hide = true)]
+    SumoWorker {
+        #[command(flatten)]
+        sumo: SumoArgs,
+        #[command(flatten)]
+        map: MapArgs,
+        #[command(flatten)]
+        table: TableArgs,
+    },
+}
+
+/// The SUMO API a build drives by default: the C++ one when it is linked in.
+const DEFAULT_SUMO_API: &str = if cfg!(feature = "sumo-cpp") {
+    "cpp"
+} else {
+    "python"
+};
+
+#[derive(Args, Clone)]
+struct SumoArgs {
+    /// SUMO: configuration to load instead of sumo/scenario_<name>.sumocfg.
+    #[arg(long)]
+    sumocfg: Option<PathBuf>,
+    /// SUMO: how to drive it: python (libsumo embedded with pyo3; the default build) or cpp (C
+    /// shim over SUMO's C++ API; the default of a build with --features sumo-cpp).
+    #[arg(long, default_value = DEFAULT_SUMO_API)]
+    sumo_api: String,
+}
+
+impl SumoArgs {
+    fn options(&self) -> Result<SumoOptions> {
+        let cpp = match self.sumo_api.as_str() {
+            "python" => false,
+            "cpp" => true,
+            other => {
+                return Err(Error::InvalidArgument(format!(
+                    "--sumo-api {other}: valid are python, cpp"
+                )));
+            }
+        };
+        Ok(SumoOptions {
+            config: self.sumocfg.clone(),
+            cpp,
+            ..SumoOptions::default()
+        })
+    }
+
+    /// The same choice for a worker process.
+    fn worker_args(&self) -> Vec<String> {
+        let mut a = vec!["--sumo-api".to_string(), self.sumo_api.clone()];
+        if let Some(c) = &self.sumocfg {
+            a.extend(["--sumocfg".into(), c.display().to_string()]);
+        }
+        a
+    }
 }
 
 #[derive(Subcommand)]
@@ -359,6 +454,17 @@ enum BenchCommand {
         scenario: String,
         #[arg(long, default_value_t = 2000)]
         episodes: u64,
+        #[command(flatten)]
+        map: MapArgs,
+    },
+    /// SUMO: bare libsumo stepping vs the full controller loop, measured in one run.
+    Sumo {
+        #[arg(long, default_value = "e")]
+        scenario: String,
+        #[arg(long, default_value_t = 200)]
+        episodes: u64,
+        #[command(flatten)]
+        sumo: SumoArgs,
         #[command(flatten)]
         map: MapArgs,
     },
@@ -392,10 +498,17 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             threads,
             out,
+            workers,
+            sumo,
             map,
             table,
         } => {
-            WorldKind::parse(&world)?;
+            let kind = WorldKind::parse(&world)?;
+            if kind == WorldKind::Sumo {
+                return eval_sumo(
+                    &scenario, &policy, &updater, episodes, seed, workers, out, &sumo, &map, &table,
+                );
+            }
             let scenarios = Scenario::parse_list(&scenario)?;
             let policies = PolicyKind::parse_list(&policy)?;
             let uk = UpdaterKind::parse(&updater)?;
@@ -439,16 +552,35 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             episode,
             trace,
+            sumo,
+            fcd,
+            collisions,
+            gui,
+            gui_delay,
             map,
             table,
         } => {
-            WorldKind::parse(&world)?;
+            let kind = WorldKind::parse(&world)?;
             let sc = Scenario::get(&scenario)?;
             let pk = PolicyKind::parse(&policy)?;
             let uk = UpdaterKind::parse(&updater)?;
             let map = Arc::new(map.load(&params)?);
             let ctx = table.context(&map, &params, &[pk])?;
-            let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
+            let mut w: Box<dyn World> = match kind {
+                WorldKind::Mirror => Box::new(MirrorWorld::new(map.clone(), params, sc.clone())),
+                WorldKind::Sumo => Box::new(SumoWorld::new(
+                    map.clone(),
+                    params,
+                    sc.clone(),
+                    SumoOptions {
+                        fcd: fcd.clone(),
+                        collisions: collisions.clone(),
+                        gui,
+                        gui_delay_ms: gui_delay,
+                        ..sumo.options()?
+                    },
+                )?),
+            };
             let mut sensor = Sensor::new(sc.sensor)?;
             let mut upd = uk.build();
             let mut pol = pk.build(&ctx)?;
@@ -463,7 +595,7 @@ fn run(cli: Cli) -> Result<()> {
                 updater: upd.as_mut(),
                 policy: pol.as_mut(),
             };
-            let (outcome, steps) = eval::run_episode(&mut w, ctl, &params, ep_seed, |v| {
+            let (outcome, steps) = eval::run_episode(w.as_mut(), ctl, &params, ep_seed, |v| {
                 if let Some(tw) = writer.as_mut() {
                     let r = tw
                         .write_scene(&map, v.truth, params.ego_actions[v.action], false)
@@ -477,7 +609,6 @@ fn run(cli: Cli) -> Result<()> {
                 return Err(e);
             }
             if let Some(mut tw) = writer {
-                use safeturn::world::World;
                 tw.write_scene(&map, w.scene(), f64::NAN, false)?;
                 tw.finish()?;
             }
@@ -499,6 +630,12 @@ fn run(cli: Cli) -> Result<()> {
             );
             if let Some(p) = trace {
                 println!("trace: {}", p.display());
+            }
+            drop(w); // closes SUMO, which flushes its outputs
+            for (what, p) in [("fcd", fcd), ("collisions", collisions)] {
+                if let Some(p) = p {
+                    println!("{what}: {}", p.display());
+                }
             }
             Ok(())
         }
@@ -718,11 +855,231 @@ fn run(cli: Cli) -> Result<()> {
             let map = map.load(&params)?;
             bench_sensor(&map, calls)
         }
+        Command::Bench {
+            what:
+                BenchCommand::Sumo {
+                    scenario,
+                    episodes,
+                    sumo,
+                    map,
+                },
+        } => {
+            let sc = Scenario::get(&scenario)?;
+            let map = Arc::new(map.load(&params)?);
+            bench_sumo(&map, &params, &sc, episodes, sumo.options()?)
+        }
+        Command::SumoWorker { sumo, map, table } => {
+            let map = Arc::new(map.load(&params)?);
+            let m = map.clone();
+            let context = move |pk: PolicyKind| table.context(&m, &params, &[pk]);
+            batch::worker_main(map, params, sumo.options()?, &context)
+        }
     }
 }
 
+/// `eval --world sumo`: worker processes, episodes file for resuming, the mirror's JSON.
+#[allow(clippy::too_many_arguments)]
+fn eval_sumo(
+    scenario: &str,
+    policy: &str,
+    updater: &str,
+    episodes: u64,
+    seed: u64,
+    workers: usize,
+    out: Option<PathBuf>,
+    sumo: &SumoArgs,
+    map: &MapArgs,
+    table: &TableArgs,
+) -> Result<()> {
+    let scenarios = Scenario::parse_list(scenario)?;
+    let policies = PolicyKind::parse_list(policy)?;
+    let uk = UpdaterKind::parse(updater)?;
+    if episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--episodes must be at least 1".into(),
+        ));
+    }
+    if workers == 0 {
+        return Err(Error::InvalidArgument(
+            "--workers must be at least 1".into(),
+        ));
+    }
+    // Fail early, in this process, when the map, SUMO or a scenario's configuration is broken
+    // (otherwise every episode would fail in the workers).
+    {
+        let params = Params::default();
+        let m = Arc::new(map.load(&params)?);
+        // Builds (or finds cached) the P_S table a policy needs, before the workers load it.
+        table.context(&m, &params, &policies)?;
+        let mut w = SumoWorld::new(m, params, scenarios[0].clone(), sumo.options()?)?;
+        for sc in &scenarios {
+            w.set_scenario(sc.clone());
+            w.reset(0)?;
+        }
+    }
+    let mut args = vec![
+        "--net".to_string(),
+        map.net.display().to_string(),
+        "--routes".into(),
+        map.routes.display().to_string(),
+    ];
+    args.extend(sumo.worker_args());
+    args.extend(table.worker_args());
+    let episodes_file = out.as_deref().map(batch::episodes_path);
+    let log = out
+        .as_deref()
+        .map(|o| PathBuf::from(format!("{}.workers.log", o.with_extension("").display())));
+    let spec = batch::WorkerSpec::this_binary(args, log)?;
+    let mut records: Vec<batch::SumoEvalRecord> = Vec::new();
+    for sc in &scenarios {
+        for &pk in &policies {
+            let pb = eval::progress_bar(episodes);
+            pb.set_prefix(format!("{} {}", sc.name, pk.name()));
+            let (_, rec) = batch::evaluate(
+                &spec,
+                sc,
+                pk,
+                uk,
+                episodes,
+                seed,
+                workers,
+                episodes_file.as_deref(),
+                &pb,
+            )?;
+            pb.finish_and_clear();
+            records.push(rec);
+            if let Some(path) = &out {
+                eval::write_json_atomic(path, &records)?;
+            }
+        }
+    }
+    let plain: Vec<EvalRecord> = records.iter().map(|r| r.record.clone()).collect();
+    print!("{}", eval::format_table(&plain));
+    for r in &records {
+        if r.failed > 0
+            && let Some(e) = episodes_file
+                .as_deref()
+                .and_then(|p| batch::read_failures(p, &r.record.scenario).ok())
+                .and_then(|v| v.into_iter().next())
+        {
+            println!("{}: first failure: {e}", r.record.scenario);
+        }
+        if r.failed > 0 || r.collision_disagreements > 0 {
+            println!(
+                "{}: {} failed episodes, {} steps where SUMO's collision report and the box test disagreed",
+                r.record.scenario, r.failed, r.collision_disagreements
+            );
+        }
+    }
+    if let Some(path) = &out {
+        println!("wrote {}", path.display());
+        if let Some(e) = &episodes_file {
+            println!("episodes: {}", e.display());
+        }
+    }
+    Ok(())
+}
+
+/// Steps/s of libsumo's own step against the whole controller loop, in one run: the time
+/// spent inside `simulation.step` is measured within the loop that also reads the state,
+/// spawns the demand, runs the policy and sets the ego's speed.
+fn bench_sumo(
+    map: &Arc<Map>,
+    params: &Params,
+    sc: &Scenario,
+    episodes: u64,
+    opts: SumoOptions,
+) -> Result<()> {
+    if episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--episodes must be at least 1".into(),
+        ));
+    }
+    let api = if opts.cpp { "C++" } else { "Python libsumo" };
+    let mut w = SumoWorld::new(map.clone(), *params, sc.clone(), opts)?;
+    w.log_disagreements = false;
+    let mut pol = PolicyKind::RuleBased.build(&PolicyContext::default())?;
+    let mut sensor = Sensor::new(sc.sensor)?;
+    let mut upd = UpdaterKind::Previous.build();
+    let mut policy_time = std::time::Duration::ZERO;
+    let mut loop_time = std::time::Duration::ZERO;
+    let mut entity_steps = 0u64;
+    let mut steps = 0u64;
+    let start = Instant::now();
+    for ep in 0..episodes {
+        let seed = safeturn::seed::episode_seed(99, sc.name, ep);
+        w.reset(seed)?;
+        sensor.reset(seed);
+        upd.reset(seed);
+        pol.reset(seed);
+        let t_loop = Instant::now();
+        while !w.outcome().is_terminal() {
+            // The controller: sensor, belief updater, policy (as in eval::run_episode).
+            let t = Instant::now();
+            let observation = sensor.observe(w.map(), w.scene());
+            upd.update(w.map(), &observation);
+            let a = pol.act(w.map(), params, upd.belief());
+            policy_time += t.elapsed();
+            entity_steps += w.scene().entity_count() as u64;
+            w.step(params.ego_actions[a])?;
+            steps += 1;
+        }
+        loop_time += t_loop.elapsed();
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let st = *w.stats();
+    // The reset's own insertion step is part of load, not of the loop.
+    let step_s = st.step_time.as_secs_f64() * (steps as f64 / st.steps as f64);
+    let loop_s = loop_time.as_secs_f64();
+    let per = |d: f64| 1e3 * d / steps as f64;
+    println!(
+        "SUMO benchmark ({} API), scenario {}, rule-based ego, {} episodes, {} steps ({:.1} entities/step)",
+        api,
+        sc.name,
+        episodes,
+        steps,
+        entity_steps as f64 / steps as f64
+    );
+    println!(
+        "  bare SUMO simulation.step      {:>9.0} steps/s  ({:.4} ms/step)",
+        steps as f64 / step_s,
+        per(step_s)
+    );
+    println!(
+        "  full controller loop           {:>9.0} steps/s  ({:.4} ms/step)",
+        steps as f64 / loop_s,
+        per(loop_s)
+    );
+    let read = st.read_time.as_secs_f64() * (steps as f64 / st.steps as f64);
+    let control = st.control_time.as_secs_f64();
+    let spawn = st.spawn_time.as_secs_f64();
+    let pol_s = policy_time.as_secs_f64();
+    println!(
+        "    of which: state read {:.4} ms, ego command + collision query {:.4} ms, demand insertion {:.4} ms, controller (sensor, belief, policy) {:.4} ms, rest {:.4} ms",
+        per(read),
+        per(control),
+        per(spawn),
+        per(pol_s),
+        per(loop_s - step_s - read - control - spawn - pol_s).max(0.0)
+    );
+    println!(
+        "  ratio loop/step {:.3}: the loop adds {:.1} % to the SUMO step: {:.1} % the controller itself (sensor, belief, policy), {:.1} % reading the state and commanding the ego, {:.1} % inserting the scenario's demand",
+        loop_s / step_s,
+        100.0 * (loop_s - step_s) / step_s,
+        100.0 * pol_s / step_s,
+        100.0 * (loop_s - step_s - pol_s - spawn) / step_s,
+        100.0 * spawn / step_s
+    );
+    println!(
+        "  resets: {:.1} ms per load; whole run {:.1} episodes/s ({:.2} s)",
+        1e3 * st.load_time.as_secs_f64() / episodes as f64,
+        episodes as f64 / wall,
+        wall
+    );
+    Ok(())
+}
+
 fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -> Result<()> {
-    use safeturn::world::World;
     if episodes == 0 {
         return Err(Error::InvalidArgument(
             "--episodes must be at least 1".into(),
