@@ -18,6 +18,7 @@ pub mod obstacles;
 pub mod params;
 pub mod policy;
 pub mod render;
+pub mod rnn;
 pub mod scenario;
 pub mod scene;
 pub mod seed;

@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
 
-use safeturn::belief::UpdaterKind;
+use safeturn::belief::{UpdaterKind, UpdaterSpec};
 use safeturn::checker::{self, CheckerParams, PsTable, Resolution};
 use safeturn::error::{Error, Result};
 use safeturn::eval::{self, Controller, EvalRecord};
@@ -107,9 +107,13 @@ enum Command {
         /// Comma-separated list of policies.
         #[arg(long, default_value = "rule-based")]
         policy: String,
-        /// Belief updater the policy acts on: previous (the latest observation).
+        /// Belief updaters the policy acts on, comma-separated: previous (the latest
+        /// observation), ensemble (the RNN ensemble of --models), particle (particle filter).
         #[arg(long, default_value = "previous")]
         updater: String,
+        /// Directory of the trained belief ensemble (safeturn train-belief).
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
         #[arg(long, default_value_t = 1000)]
         episodes: u64,
         #[arg(long, default_value_t = 1)]
@@ -143,9 +147,12 @@ enum Command {
         scenario: String,
         #[arg(long, default_value = "rule-based")]
         policy: String,
-        /// Belief updater the policy acts on: previous (the latest observation).
+        /// Belief updater the policy acts on: previous, ensemble or particle.
         #[arg(long, default_value = "previous")]
         updater: String,
+        /// Directory of the trained belief ensemble (safeturn train-belief).
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Episode index within the run seed (the evaluator's episode numbering).
@@ -170,6 +177,9 @@ enum Command {
         policy: String,
         #[arg(long, default_value = "previous")]
         updater: String,
+        /// Directory of the trained belief ensemble (safeturn train-belief).
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Episode index within the run seed (the evaluator's episode numbering).
@@ -231,6 +241,10 @@ enum BenchCommand {
     },
 }
 
+fn default_models() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/belief")
+}
+
 fn main() {
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
@@ -248,6 +262,7 @@ fn run(cli: Cli) -> Result<()> {
             policy,
             episodes,
             updater,
+            models,
             seed,
             threads,
             out,
@@ -257,7 +272,10 @@ fn run(cli: Cli) -> Result<()> {
             WorldKind::parse(&world)?;
             let scenarios = Scenario::parse_list(&scenario)?;
             let policies = PolicyKind::parse_list(&policy)?;
-            let uk = UpdaterKind::parse(&updater)?;
+            let specs = UpdaterKind::parse_list(&updater)?
+                .into_iter()
+                .map(|k| UpdaterSpec::load(k, &models))
+                .collect::<Result<Vec<_>>>()?;
             if episodes == 0 {
                 return Err(Error::InvalidArgument(
                     "--episodes must be at least 1".into(),
@@ -272,15 +290,17 @@ fn run(cli: Cli) -> Result<()> {
             let mut records: Vec<EvalRecord> = Vec::new();
             for sc in &scenarios {
                 for &pk in &policies {
-                    let pb = eval::progress_bar(episodes);
-                    pb.set_prefix(format!("{} {}", sc.name, pk.name()));
-                    let (_, rec) = pool.install(|| {
-                        eval::evaluate(&map, &params, sc, pk, &ctx, uk, episodes, seed, &pb)
-                    })?;
-                    pb.finish_and_clear();
-                    records.push(rec);
-                    if let Some(path) = &out {
-                        eval::write_json_atomic(path, &records)?;
+                    for spec in &specs {
+                        let pb = eval::progress_bar(episodes);
+                        pb.set_prefix(format!("{} {} {}", sc.name, pk.name(), spec.name()));
+                        let (_, rec) = pool.install(|| {
+                            eval::evaluate(&map, &params, sc, pk, &ctx, spec, episodes, seed, &pb)
+                        })?;
+                        pb.finish_and_clear();
+                        records.push(rec);
+                        if let Some(path) = &out {
+                            eval::write_json_atomic(path, &records)?;
+                        }
                     }
                 }
             }
@@ -295,6 +315,7 @@ fn run(cli: Cli) -> Result<()> {
             scenario,
             policy,
             updater,
+            models,
             seed,
             episode,
             trace,
@@ -305,11 +326,12 @@ fn run(cli: Cli) -> Result<()> {
             let sc = Scenario::get(&scenario)?;
             let pk = PolicyKind::parse(&policy)?;
             let uk = UpdaterKind::parse(&updater)?;
+            let spec = UpdaterSpec::load(uk, &models)?;
             let map = Arc::new(map.load(&params)?);
             let ctx = table.context(&map, &params, &[pk])?;
             let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
             let mut sensor = Sensor::new(sc.sensor)?;
-            let mut upd = uk.build();
+            let mut upd = spec.build(&sc.sensor)?;
             let mut pol = pk.build(&ctx)?;
             let ep_seed = safeturn::seed::episode_seed(seed, sc.name, episode);
             let mut writer = match &trace {
@@ -384,6 +406,7 @@ fn run(cli: Cli) -> Result<()> {
             scenario,
             policy,
             updater,
+            models,
             seed,
             episode,
             step,
@@ -395,6 +418,7 @@ fn run(cli: Cli) -> Result<()> {
             let sc = Scenario::get(&scenario)?;
             let pk = PolicyKind::parse(&policy)?;
             let uk = UpdaterKind::parse(&updater)?;
+            let spec = UpdaterSpec::load(uk, &models)?;
             let map = Arc::new(map.load(&params)?);
             let ctx = table.context(&map, &params, &[pk])?;
             let frame = safeturn::render::capture(
@@ -403,7 +427,7 @@ fn run(cli: Cli) -> Result<()> {
                 &sc,
                 pk,
                 &ctx,
-                uk,
+                &spec,
                 safeturn::seed::episode_seed(seed, sc.name, episode),
                 step,
             )?;
@@ -510,7 +534,7 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
                         (
                             MirrorWorld::new(map.clone(), *params, sc.clone()),
                             sensor.clone(),
-                            UpdaterKind::Previous.build(),
+                            safeturn::belief::UpdaterSpec::from(UpdaterKind::Previous).build(&sc.sensor).expect("pass-through"),
                             safeturn::policy::RuleBased,
                         )
                     },

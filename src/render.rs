@@ -6,7 +6,7 @@
 use std::fmt::Write;
 use std::sync::Arc;
 
-use crate::belief::UpdaterKind;
+use crate::belief::UpdaterSpec;
 use crate::error::Result;
 use crate::eval::{Controller, run_episode};
 use crate::geometry::{OrientedBox, Vec2};
@@ -35,13 +35,14 @@ pub fn capture(
     scenario: &Scenario,
     policy: PolicyKind,
     ctx: &crate::policy::PolicyContext,
-    updater: UpdaterKind,
+    updater: impl Into<UpdaterSpec>,
     seed: u64,
     step: u32,
 ) -> Result<Frame> {
+    let updater: UpdaterSpec = updater.into();
     let mut world = MirrorWorld::new(map.clone(), *params, scenario.clone());
     let mut sensor = Sensor::new(scenario.sensor)?;
-    let mut upd = updater.build();
+    let mut upd = updater.build(&scenario.sensor)?;
     let mut pol = policy.build(ctx)?;
     let mut frame: Option<Frame> = None;
     let ctl = Controller {

@@ -13,6 +13,8 @@ pub enum Stream {
     Sensor = 2,
     /// Randomised policies.
     Policy = 3,
+    /// Randomised belief updaters (the particle filter).
+    Belief = 4,
 }
 
 pub fn splitmix64(mut x: u64) -> u64 {

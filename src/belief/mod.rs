@@ -1,49 +1,228 @@
 //! Belief updaters: what the controller believes about the scene, updated from the sensor's
 //! observations. Policies act on the belief, never on the ground truth.
 //!
-//! The first updater passes the latest observation through (the original's
-//! `PreviousObservationUpdater`, the paper's "no updater" rows); later ones (trackers, the
-//! ensemble of RNNs) implement the same trait.
+//! A [`Belief`] holds, per tracked entity, K hypotheses of its state (K = 5 for the ensemble of
+//! RNNs, K resampled particles for the particle filter, 1 for the pass-through) and a
+//! probability of presence. A hypothesis may itself say "absent" (an ensemble member whose
+//! presence output is below the threshold, as the original). Scene-based policies act on
+//! [`Belief::most_likely`]: the mean of the present hypotheses of every entity whose presence
+//! exceeds the threshold. QMDP consumers average over the hypotheses ([`Belief::cars`],
+//! [`Belief::pedestrians`], `PsTable::ps_belief`).
+//!
+//! Updaters:
+//! - [`PreviousObservation`]: the latest observation (the original's
+//!   `PreviousObservationUpdater`, the paper's "no updater" rows).
+//! - [`ensemble::EnsembleUpdater`]: five LSTMs per entity kind, per-entity trackers (§7 of the
+//!   original-implementation notes).
+//! - [`particle::ParticleUpdater`]: a model-based particle filter per entity.
+
+pub mod dataset;
+pub mod encode;
+pub mod ensemble;
+pub mod particle;
+pub mod tracking;
+pub mod train;
+
+use std::sync::Arc;
 
 use crate::error::{Error, Result};
-use crate::geometry::v2;
+use crate::geometry::{Vec2, v2};
 use crate::map::Map;
-use crate::scene::{EgoState, Scene};
+use crate::scenario::SensorSpec;
+use crate::scene::{Car, EgoState, EntityId, Obstacle, OnCrossing, Pedestrian, Scene};
 use crate::sensor::Observation;
 
-/// The controller's belief. For now its most likely scene only; ensembles and probabilities of
-/// presence come with later updaters.
+/// Presence probability above which an entity (or one ensemble member's hypothesis) counts as
+/// present (the original's `pres_threshold`).
+pub const PRESENCE_THRESHOLD: f64 = 0.3;
+
+/// One tracked entity: K hypotheses of its state and a probability of presence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Track<T> {
+    pub id: EntityId,
+    /// Probability that the entity exists inside the window.
+    pub presence: f64,
+    /// The hypotheses; `None` is a hypothesis that the entity is absent.
+    pub hyps: Vec<Option<T>>,
+    /// Whether the entity was detected at the current step.
+    pub observed: bool,
+}
+
+impl<T> Track<T> {
+    /// Whether the track enters the belief's scenes (presence above the threshold).
+    pub fn reported(&self, threshold: f64) -> bool {
+        self.presence > threshold && self.hyps.iter().any(Option::is_some)
+    }
+
+    /// Hypothesis `k` of a track of fewer hypotheses repeats its hypotheses cyclically.
+    pub fn hyp(&self, k: usize) -> Option<&T> {
+        if self.hyps.is_empty() {
+            None
+        } else {
+            self.hyps[k % self.hyps.len()].as_ref()
+        }
+    }
+}
+
+/// The controller's belief.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Belief {
     scene: Scene,
+    cars: Vec<Track<Car>>,
+    pedestrians: Vec<Track<Pedestrian>>,
+    threshold: f64,
+}
+
+fn mean_heading(hs: impl Iterator<Item = f64>) -> f64 {
+    let (mut c, mut s) = (0.0, 0.0);
+    for h in hs {
+        c += h.cos();
+        s += h.sin();
+    }
+    s.atan2(c)
+}
+
+/// The mean pose of a set of car hypotheses (route unknown).
+pub fn mean_car(id: EntityId, hyps: &[&Car]) -> Car {
+    let n = hyps.len() as f64;
+    let pos = hyps.iter().fold(Vec2::zeros(), |a, c| a + c.pos) / n;
+    Car {
+        id,
+        pos,
+        heading: mean_heading(hyps.iter().map(|c| c.heading)),
+        speed: hyps.iter().map(|c| c.speed).sum::<f64>() / n,
+        route: None,
+    }
+}
+
+/// The mean pose of a set of pedestrian hypotheses, re-matched to the crossings.
+pub fn mean_pedestrian(map: &Map, id: EntityId, hyps: &[&Pedestrian]) -> Pedestrian {
+    let n = hyps.len() as f64;
+    let pos = hyps.iter().fold(Vec2::zeros(), |a, p| a + p.pos) / n;
+    let heading = mean_heading(hyps.iter().map(|p| p.heading));
+    let on = map.match_crossing(pos, heading).map(|m| OnCrossing {
+        crossing: m.crossing,
+        s: m.s,
+        t: m.t,
+        dir: m.dir,
+    });
+    Pedestrian {
+        id,
+        pos,
+        heading,
+        speed: hyps.iter().map(|p| p.speed).sum::<f64>() / n,
+        on,
+    }
 }
 
 impl Belief {
+    /// A certain belief: every road user of `scene` with one hypothesis and presence 1.
     pub fn new(scene: Scene) -> Self {
-        Belief { scene }
+        let cars = scene
+            .cars
+            .iter()
+            .map(|c| Track {
+                id: c.id,
+                presence: 1.0,
+                hyps: vec![Some(*c)],
+                observed: true,
+            })
+            .collect();
+        let pedestrians = scene
+            .pedestrians
+            .iter()
+            .map(|p| Track {
+                id: p.id,
+                presence: 1.0,
+                hyps: vec![Some(*p)],
+                observed: true,
+            })
+            .collect();
+        Belief {
+            scene,
+            cars,
+            pedestrians,
+            threshold: PRESENCE_THRESHOLD,
+        }
+    }
+
+    /// A belief from tracks; the most likely scene is the mean of the present hypotheses of the
+    /// tracks whose presence exceeds `threshold`.
+    pub fn from_tracks(
+        map: &Map,
+        step: u32,
+        ego: EgoState,
+        obstacles: Vec<Obstacle>,
+        cars: Vec<Track<Car>>,
+        pedestrians: Vec<Track<Pedestrian>>,
+        threshold: f64,
+    ) -> Self {
+        let mut scene = Scene {
+            step,
+            ego,
+            cars: Vec::new(),
+            pedestrians: Vec::new(),
+            obstacles,
+        };
+        for t in cars.iter().filter(|t| t.reported(threshold)) {
+            let hs: Vec<&Car> = t.hyps.iter().flatten().collect();
+            scene.cars.push(mean_car(t.id, &hs));
+        }
+        for t in pedestrians.iter().filter(|t| t.reported(threshold)) {
+            let hs: Vec<&Pedestrian> = t.hyps.iter().flatten().collect();
+            scene.pedestrians.push(mean_pedestrian(map, t.id, &hs));
+        }
+        Belief {
+            scene,
+            cars,
+            pedestrians,
+            threshold,
+        }
     }
 
     /// A belief with no road user and the ego at the origin (before the first update).
     pub fn empty() -> Self {
-        Belief {
-            scene: Scene {
-                step: 0,
-                ego: EgoState {
-                    s: 0.0,
-                    speed: 0.0,
-                    pos: v2(0.0, 0.0),
-                    heading: 0.0,
-                },
-                cars: vec![],
-                pedestrians: vec![],
-                obstacles: vec![],
+        Belief::new(Scene {
+            step: 0,
+            ego: EgoState {
+                s: 0.0,
+                speed: 0.0,
+                pos: v2(0.0, 0.0),
+                heading: 0.0,
             },
-        }
+            cars: vec![],
+            pedestrians: vec![],
+            obstacles: vec![],
+        })
     }
 
     /// The most likely scene: what a scene-based policy acts on.
     pub fn most_likely(&self) -> &Scene {
         &self.scene
+    }
+
+    /// Every car track, reported or not.
+    pub fn car_tracks(&self) -> &[Track<Car>] {
+        &self.cars
+    }
+
+    pub fn pedestrian_tracks(&self) -> &[Track<Pedestrian>] {
+        &self.pedestrians
+    }
+
+    /// The car tracks whose presence exceeds the threshold.
+    pub fn cars(&self) -> impl Iterator<Item = &Track<Car>> {
+        self.cars.iter().filter(|t| t.reported(self.threshold))
+    }
+
+    pub fn pedestrians(&self) -> impl Iterator<Item = &Track<Pedestrian>> {
+        self.pedestrians
+            .iter()
+            .filter(|t| t.reported(self.threshold))
+    }
+
+    pub fn threshold(&self) -> f64 {
+        self.threshold
     }
 }
 
@@ -80,7 +259,7 @@ impl BeliefUpdater for PreviousObservation {
     }
 
     fn update(&mut self, _map: &Map, observation: &Observation) {
-        self.belief.scene.clone_from(&observation.scene);
+        self.belief = Belief::new(observation.scene.clone());
     }
 
     fn belief(&self) -> &Belief {
@@ -91,14 +270,18 @@ impl BeliefUpdater for PreviousObservation {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum UpdaterKind {
     Previous,
+    Ensemble,
+    Particle,
 }
 
 impl UpdaterKind {
-    pub const VALID: &'static str = "previous";
+    pub const VALID: &'static str = "previous, ensemble, particle";
 
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "previous" => Ok(UpdaterKind::Previous),
+            "ensemble" => Ok(UpdaterKind::Ensemble),
+            "particle" => Ok(UpdaterKind::Particle),
             _ => Err(Error::UnknownUpdater {
                 name: s.into(),
                 valid: Self::VALID.into(),
@@ -106,16 +289,81 @@ impl UpdaterKind {
         }
     }
 
+    /// Parses a comma-separated list.
+    pub fn parse_list(spec: &str) -> Result<Vec<Self>> {
+        spec.split(',').map(|p| Self::parse(p.trim())).collect()
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             UpdaterKind::Previous => "previous",
+            UpdaterKind::Ensemble => "ensemble",
+            UpdaterKind::Particle => "particle",
         }
     }
 
-    pub fn build(self) -> Box<dyn BeliefUpdater> {
-        match self {
-            UpdaterKind::Previous => Box::new(PreviousObservation::default()),
+    pub fn needs_model(self) -> bool {
+        self == UpdaterKind::Ensemble
+    }
+}
+
+/// An updater kind with what it is built from (the loaded ensemble, the particle filter's
+/// settings).
+#[derive(Debug, Clone)]
+pub struct UpdaterSpec {
+    pub kind: UpdaterKind,
+    pub ensemble: Option<Arc<ensemble::EnsembleModel>>,
+    pub particle: particle::ParticleConfig,
+}
+
+impl From<UpdaterKind> for UpdaterSpec {
+    fn from(kind: UpdaterKind) -> Self {
+        UpdaterSpec {
+            kind,
+            ensemble: None,
+            particle: particle::ParticleConfig::default(),
         }
+    }
+}
+
+impl From<&UpdaterSpec> for UpdaterSpec {
+    fn from(s: &UpdaterSpec) -> Self {
+        s.clone()
+    }
+}
+
+impl UpdaterSpec {
+    /// The spec of `kind`, loading the ensemble from `models` if it needs it.
+    pub fn load(kind: UpdaterKind, models: &std::path::Path) -> Result<Self> {
+        let mut s = UpdaterSpec::from(kind);
+        if kind.needs_model() {
+            s.ensemble = Some(Arc::new(ensemble::EnsembleModel::load(models)?));
+        }
+        Ok(s)
+    }
+
+    pub fn name(&self) -> &'static str {
+        self.kind.name()
+    }
+
+    /// A fresh updater for episodes observed by a sensor with settings `sensor`.
+    pub fn build(&self, sensor: &SensorSpec) -> Result<Box<dyn BeliefUpdater>> {
+        Ok(match self.kind {
+            UpdaterKind::Previous => Box::new(PreviousObservation::default()),
+            UpdaterKind::Ensemble => {
+                let m = self.ensemble.clone().ok_or_else(|| {
+                    Error::InvalidArgument(
+                        "the ensemble updater needs trained models (safeturn train-belief, then --models DIR)"
+                            .into(),
+                    )
+                })?;
+                Box::new(ensemble::EnsembleUpdater::new(m))
+            }
+            UpdaterKind::Particle => Box::new(particle::ParticleUpdater::new(
+                self.particle.clone(),
+                *sensor,
+            )),
+        })
     }
 }
 
@@ -128,5 +376,17 @@ mod tests {
         let e = UpdaterKind::parse("rnn").unwrap_err().to_string();
         assert!(e.contains("'rnn'") && e.contains("previous"), "{e}");
         assert_eq!(UpdaterKind::parse("previous").unwrap().name(), "previous");
+        assert_eq!(UpdaterKind::parse("ensemble").unwrap().name(), "ensemble");
+        assert_eq!(UpdaterKind::parse("particle").unwrap().name(), "particle");
+    }
+
+    #[test]
+    fn ensemble_without_model_is_an_error() {
+        let e = UpdaterSpec::from(UpdaterKind::Ensemble)
+            .build(&SensorSpec::EVALUATION)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("train-belief"), "{e}");
     }
 }

@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::belief::{Belief, BeliefUpdater, UpdaterKind};
+use crate::belief::{Belief, BeliefUpdater, UpdaterKind, UpdaterSpec};
 use crate::error::{Error, Result};
 use crate::map::Map;
 use crate::params::Params;
@@ -106,17 +106,19 @@ pub fn evaluate(
     scenario: &Scenario,
     policy: PolicyKind,
     ctx: &PolicyContext,
-    updater: UpdaterKind,
+    updater: impl Into<UpdaterSpec>,
     episodes: u64,
     seed: u64,
     progress: &ProgressBar,
 ) -> Result<(Vec<EpisodeResult>, EvalRecord)> {
+    let updater: UpdaterSpec = updater.into();
     if episodes == 0 {
         return Err(Error::InvalidArgument(
             "--episodes must be at least 1".into(),
         ));
     }
     policy.build(ctx)?; // fail early; each worker thread builds its own below
+    updater.build(&scenario.sensor)?;
     let sensor = Sensor::new(scenario.sensor)?;
     let start = Instant::now();
     let results: Vec<EpisodeResult> = (0..episodes)
@@ -127,7 +129,7 @@ pub fn evaluate(
                 (
                     MirrorWorld::new(map.clone(), *params, scenario.clone()),
                     sensor.clone(),
-                    updater.build(),
+                    updater.build(&scenario.sensor).expect("updater built above"),
                     pol,
                 )
             },

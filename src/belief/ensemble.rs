@@ -1,0 +1,404 @@
+//! The ensemble-of-RNNs belief updater (paper §III-C; original-implementation.md §7): per
+//! entity kind (car, pedestrian) five LSTMs, each trained on its own data set, run as
+//! per-entity trackers (the original's evaluated 12 → 5 variant, here 15 → 6, see
+//! [`super::encode`]).
+//!
+//! Tracker bookkeeping on each step (`MultipleAgentsTracker`):
+//! - every detected id has a tracker (five recurrent states) fed its detection;
+//! - a tracked id that is not detected (lost) is fed the "not detected" encoding and kept while
+//!   its mean presence exceeds the threshold, then dropped for good;
+//! - for each building (one if there is none) one car and one pedestrian tracker are fed the
+//!   "not detected" encoding from the start: they look for entities hidden behind it;
+//! - member k's hypothesis is its predicted state when its presence output exceeds the
+//!   threshold, absent otherwise; the track's presence is the members' mean.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::dataset::{Kind, car_kin, ped_kin};
+use super::encode::{Encoder, INPUTS, OUTPUTS};
+use super::{Belief, BeliefUpdater, PRESENCE_THRESHOLD, Track};
+use crate::error::{Error, Result};
+use crate::map::Map;
+use crate::rnn::{Lstm, Scratch, Shape, State};
+use crate::scene::{Car, EntityId, OnCrossing, Pedestrian};
+use crate::sensor::Observation;
+
+/// File format version of `ensemble.bin`.
+pub const FORMAT_VERSION: u32 = 1;
+const MAGIC: &[u8; 8] = b"STBELIEF";
+
+/// Ids of the hidden-entity trackers: cars from here, pedestrians from `HIDDEN_PED_ID`.
+pub const HIDDEN_CAR_ID: EntityId = 4_000_000_000;
+pub const HIDDEN_PED_ID: EntityId = 4_100_000_000;
+
+pub fn is_hidden_tracker(id: EntityId) -> bool {
+    id >= HIDDEN_CAR_ID
+}
+
+/// What a model file was trained with, and its integrity data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnsembleMeta {
+    pub version: u32,
+    pub shape: Shape,
+    pub members: usize,
+    /// Trajectories per member (each member has its own).
+    pub trajectories: usize,
+    pub validation_trajectories: usize,
+    pub steps: u32,
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f32,
+    pub seed: u64,
+    pub birth: f64,
+    pub sensor: String,
+    /// Final validation loss of each car member, then each pedestrian member.
+    pub val_loss: Vec<f64>,
+    pub train_seconds: f64,
+    /// FNV-1a of the little-endian f32 weights, car members first.
+    pub checksum: String,
+}
+
+/// Five car networks and five pedestrian networks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnsembleModel {
+    pub meta: EnsembleMeta,
+    pub car: Vec<Lstm<f32>>,
+    pub ped: Vec<Lstm<f32>>,
+}
+
+fn weight_bytes(nets: &[&Lstm<f32>]) -> Vec<u8> {
+    let mut out = Vec::new();
+    for n in nets {
+        for p in &n.params {
+            out.extend_from_slice(&p.to_le_bytes());
+        }
+    }
+    out
+}
+
+impl EnsembleModel {
+    pub const FILE: &'static str = "ensemble.bin";
+
+    pub fn nets(&self, kind: Kind) -> &[Lstm<f32>] {
+        match kind {
+            Kind::Car => &self.car,
+            Kind::Pedestrian => &self.ped,
+        }
+    }
+
+    fn all(&self) -> Vec<&Lstm<f32>> {
+        self.car.iter().chain(&self.ped).collect()
+    }
+
+    pub fn checksum(&self) -> String {
+        format!("{:016x}", crate::seed::fnv1a(&weight_bytes(&self.all())))
+    }
+
+    /// Writes `dir/ensemble.bin` (magic, version, header length, JSON header, f32 weights) and
+    /// a readable copy of the header as `dir/settings.json`.
+    pub fn save(&mut self, dir: &Path) -> Result<PathBuf> {
+        let werr = |p: &Path| {
+            let p = p.to_path_buf();
+            move |e| Error::Write { path: p, source: e }
+        };
+        std::fs::create_dir_all(dir).map_err(werr(dir))?;
+        self.meta.checksum = self.checksum();
+        let header = serde_json::to_vec(&self.meta).map_err(|e| Error::Other(e.to_string()))?;
+        let path = dir.join(Self::FILE);
+        let mut f = std::fs::File::create(&path).map_err(werr(&path))?;
+        f.write_all(MAGIC).map_err(werr(&path))?;
+        f.write_all(&FORMAT_VERSION.to_le_bytes()).map_err(werr(&path))?;
+        f.write_all(&(header.len() as u64).to_le_bytes())
+            .map_err(werr(&path))?;
+        f.write_all(&header).map_err(werr(&path))?;
+        f.write_all(&weight_bytes(&self.all())).map_err(werr(&path))?;
+        let pretty =
+            serde_json::to_string_pretty(&self.meta).map_err(|e| Error::Other(e.to_string()))?;
+        let sp = dir.join("settings.json");
+        std::fs::write(&sp, pretty + "\n").map_err(werr(&sp))?;
+        Ok(path)
+    }
+
+    /// Loads `dir/ensemble.bin` (or the file itself), checking magic, version, shapes, length,
+    /// checksum and finiteness.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let path = if dir.is_dir() {
+            dir.join(Self::FILE)
+        } else {
+            dir.to_path_buf()
+        };
+        let bad = |msg: String| {
+            Error::Other(format!(
+                "{}: {msg} (retrain with safeturn train-belief)",
+                path.display()
+            ))
+        };
+        let mut bytes = Vec::new();
+        std::fs::File::open(&path)
+            .and_then(|mut f| f.read_to_end(&mut bytes))
+            .map_err(|e| Error::io(&path, e))?;
+        if bytes.len() < 20 || &bytes[0..8] != MAGIC {
+            return Err(bad("not a belief ensemble file".into()));
+        }
+        let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+        if version != FORMAT_VERSION {
+            return Err(bad(format!(
+                "format version {version}, this build reads {FORMAT_VERSION}"
+            )));
+        }
+        let hlen = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
+        if bytes.len() < 20 + hlen {
+            return Err(bad("truncated header".into()));
+        }
+        let meta: EnsembleMeta = serde_json::from_slice(&bytes[20..20 + hlen])
+            .map_err(|e| bad(format!("bad header: {e}")))?;
+        let s = meta.shape;
+        if s.inputs != INPUTS || s.outputs != OUTPUTS {
+            return Err(bad(format!(
+                "networks have {} inputs and {} outputs, the encoder needs {INPUTS} and {OUTPUTS}",
+                s.inputs, s.outputs
+            )));
+        }
+        if meta.members == 0 || s.hidden == 0 || s.dense == 0 {
+            return Err(bad("empty networks".into()));
+        }
+        let weights = &bytes[20 + hlen..];
+        let want = 2 * meta.members * s.len() * 4;
+        if weights.len() != want {
+            return Err(bad(format!(
+                "{} weight bytes, the header's shapes need {want}",
+                weights.len()
+            )));
+        }
+        let sum = format!("{:016x}", crate::seed::fnv1a(weights));
+        if sum != meta.checksum {
+            return Err(bad(format!(
+                "checksum {sum} differs from the header's {}",
+                meta.checksum
+            )));
+        }
+        let floats: Vec<f32> = weights
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect();
+        if floats.iter().any(|x| !x.is_finite()) {
+            return Err(bad("non-finite weights".into()));
+        }
+        let mut nets = floats.chunks_exact(s.len()).map(|c| Lstm {
+            shape: s,
+            params: c.to_vec(),
+        });
+        let car: Vec<_> = nets.by_ref().take(meta.members).collect();
+        let ped: Vec<_> = nets.collect();
+        Ok(EnsembleModel { meta, car, ped })
+    }
+}
+
+/// One tracked entity: a recurrent state per member.
+#[derive(Debug, Clone)]
+struct Tracker {
+    id: EntityId,
+    kind: Kind,
+    /// For a hidden-entity tracker, the building it looks behind.
+    hidden: Option<usize>,
+    states: Vec<State<f32>>,
+    outputs: Vec<[f32; OUTPUTS]>,
+    presence: f64,
+    observed: bool,
+}
+
+pub struct EnsembleUpdater {
+    model: Arc<EnsembleModel>,
+    threshold: f64,
+    trackers: Vec<Tracker>,
+    started: bool,
+    scratch: Scratch<f32>,
+    belief: Belief,
+}
+
+impl EnsembleUpdater {
+    pub fn new(model: Arc<EnsembleModel>) -> Self {
+        EnsembleUpdater {
+            model,
+            threshold: PRESENCE_THRESHOLD,
+            trackers: Vec::new(),
+            started: false,
+            scratch: Scratch::default(),
+            belief: Belief::empty(),
+        }
+    }
+
+    fn tracker(&self, id: EntityId, kind: Kind, hidden: Option<usize>) -> Tracker {
+        let nets = self.model.nets(kind);
+        Tracker {
+            id,
+            kind,
+            hidden,
+            states: nets.iter().map(Lstm::zero_state).collect(),
+            outputs: vec![[0.0; OUTPUTS]; nets.len()],
+            presence: 0.0,
+            observed: false,
+        }
+    }
+
+    /// Number of live trackers (hidden-entity trackers included).
+    pub fn tracker_count(&self) -> usize {
+        self.trackers.len()
+    }
+}
+
+impl BeliefUpdater for EnsembleUpdater {
+    fn name(&self) -> &'static str {
+        "ensemble"
+    }
+
+    fn reset(&mut self, _seed: u64) {
+        self.trackers.clear();
+        self.started = false;
+        self.belief = Belief::empty();
+    }
+
+    fn update(&mut self, map: &Map, observation: &Observation) {
+        let enc = Encoder::new(map);
+        let scene = &observation.scene;
+        if !self.started {
+            self.started = true;
+            let n = scene.obstacles.len().max(1);
+            for j in 0..n {
+                let hidden = (!scene.obstacles.is_empty()).then_some(j);
+                let c = self.tracker(HIDDEN_CAR_ID + j as u32, Kind::Car, hidden);
+                let p = self.tracker(HIDDEN_PED_ID + j as u32, Kind::Pedestrian, hidden);
+                self.trackers.push(c);
+                self.trackers.push(p);
+            }
+        }
+        for t in &mut self.trackers {
+            t.observed = false;
+        }
+        let detections = scene
+            .cars
+            .iter()
+            .map(|c| (c.id, Kind::Car, car_kin(c)))
+            .chain(
+                scene
+                    .pedestrians
+                    .iter()
+                    .map(|p| (p.id, Kind::Pedestrian, ped_kin(p))),
+            );
+        let mut inputs: Vec<(usize, [f32; INPUTS])> = Vec::new();
+        for (id, kind, kin) in detections {
+            let i = match self
+                .trackers
+                .iter()
+                .position(|t| t.id == id && t.kind == kind)
+            {
+                Some(i) => i,
+                None => {
+                    let t = self.tracker(id, kind, None);
+                    self.trackers.push(t);
+                    self.trackers.len() - 1
+                }
+            };
+            self.trackers[i].observed = true;
+            inputs.push((
+                i,
+                enc.input(&scene.ego, Some(kin), scene.obstacles.first()),
+            ));
+        }
+        for (i, t) in self.trackers.iter().enumerate() {
+            if !t.observed {
+                let obstacle = match t.hidden {
+                    Some(j) => scene.obstacles.get(j),
+                    None => scene.obstacles.first(),
+                };
+                inputs.push((i, enc.input(&scene.ego, None, obstacle)));
+            }
+        }
+        let model = &self.model;
+        for (i, x) in inputs {
+            let t = &mut self.trackers[i];
+            let nets = model.nets(t.kind);
+            let mut sum = 0.0;
+            for (k, net) in nets.iter().enumerate() {
+                net.step(&x, &mut t.states[k], &mut self.scratch, &mut t.outputs[k]);
+                sum += enc.decode(&t.outputs[k]).1;
+            }
+            t.presence = sum / nets.len() as f64;
+        }
+        let thr = self.threshold;
+        self.trackers
+            .retain(|t| t.observed || t.hidden.is_some() || t.presence > thr || is_hidden_tracker(t.id));
+        let mut cars = Vec::new();
+        let mut peds = Vec::new();
+        for t in &self.trackers {
+            match t.kind {
+                Kind::Car => {
+                    let hyps = t
+                        .outputs
+                        .iter()
+                        .map(|y| {
+                            let (k, p) = enc.decode(y);
+                            (p > thr).then_some(Car {
+                                id: t.id,
+                                pos: k.pos,
+                                heading: k.heading,
+                                speed: k.speed,
+                                route: None,
+                            })
+                        })
+                        .collect();
+                    cars.push(Track {
+                        id: t.id,
+                        presence: t.presence,
+                        hyps,
+                        observed: t.observed,
+                    });
+                }
+                Kind::Pedestrian => {
+                    let hyps = t
+                        .outputs
+                        .iter()
+                        .map(|y| {
+                            let (k, p) = enc.decode(y);
+                            (p > thr).then(|| Pedestrian {
+                                id: t.id,
+                                pos: k.pos,
+                                heading: k.heading,
+                                speed: k.speed,
+                                on: map.match_crossing(k.pos, k.heading).map(|m| OnCrossing {
+                                    crossing: m.crossing,
+                                    s: m.s,
+                                    t: m.t,
+                                    dir: m.dir,
+                                }),
+                            })
+                        })
+                        .collect();
+                    peds.push(Track {
+                        id: t.id,
+                        presence: t.presence,
+                        hyps,
+                        observed: t.observed,
+                    });
+                }
+            }
+        }
+        self.belief = Belief::from_tracks(
+            map,
+            scene.step,
+            scene.ego,
+            scene.obstacles.clone(),
+            cars,
+            peds,
+            thr,
+        );
+    }
+
+    fn belief(&self) -> &Belief {
+        &self.belief
+    }
+}
