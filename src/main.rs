@@ -213,6 +213,92 @@ enum Command {
         #[command(flatten)]
         map: MapArgs,
     },
+    /// Train the belief ensemble (five LSTMs per entity kind, each on its own simulated
+    /// trajectories); writes the weights, their settings and the loss curve (CSV and SVG).
+    TrainBelief {
+        #[arg(long, default_value_t = 5)]
+        members: usize,
+        /// Trajectories per member (the paper: 3000).
+        #[arg(long, default_value_t = 300)]
+        trajectories: usize,
+        /// Validation trajectories (shared by the members).
+        #[arg(long, default_value_t = 60)]
+        validation: usize,
+        /// LSTM hidden units (the original: 128).
+        #[arg(long, default_value_t = 64)]
+        hidden: usize,
+        /// Units of the dense layer (the original: 64).
+        #[arg(long, default_value_t = 32)]
+        dense: usize,
+        #[arg(long, default_value_t = 10)]
+        epochs: usize,
+        /// Sequences per Adam step.
+        #[arg(long, default_value_t = 8)]
+        batch: usize,
+        #[arg(long, default_value_t = 2e-3)]
+        lr: f32,
+        /// Steps per trajectory (0.1 s each).
+        #[arg(long, default_value_t = 400)]
+        steps: u32,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Sensor of the data: evaluation, original, default or perfect.
+        #[arg(long, default_value = "evaluation")]
+        sensor: String,
+        /// Worker threads (default: all cores). Results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        #[arg(long, default_value_os_t = default_models())]
+        out: PathBuf,
+        #[command(flatten)]
+        map: MapArgs,
+    },
+    /// Tracking accuracy of belief updaters on held-out trajectories: position RMSE of visible
+    /// and occluded road users, presence Brier score and AUC.
+    TrackEval {
+        #[arg(long, default_value = "previous,ensemble,particle")]
+        updater: String,
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
+        #[arg(long, default_value_t = 200)]
+        trajectories: usize,
+        /// Seed of the held-out data (the training data use the model's seed).
+        #[arg(long, default_value_t = 1001)]
+        seed: u64,
+        #[arg(long, default_value = "evaluation")]
+        sensor: String,
+        #[arg(long, default_value_t = 400)]
+        steps: u32,
+        /// JSON output.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        map: MapArgs,
+    },
+    /// The paper's Fig. 4: an occluded car tracked by the belief updater over several frames
+    /// (predicted positions of the hypotheses and a presence gauge), as one SVG.
+    RenderBelief {
+        #[arg(long, default_value = "b")]
+        scenario: String,
+        #[arg(long, default_value = "ensemble")]
+        updater: String,
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
+        /// Ego policy: stay (wait at the stop line, as the paper's figure) or rule-based.
+        #[arg(long, default_value = "stay")]
+        ego: String,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 0)]
+        episode: u64,
+        /// Steps to draw, comma-separated.
+        #[arg(long, default_value = "0,10,20,30,40,50")]
+        frames: String,
+        #[arg(long, default_value = "docs/fig4_belief.svg")]
+        out: PathBuf,
+        #[command(flatten)]
+        map: MapArgs,
+    },
     /// Benchmarks that print figures.
     Bench {
         #[command(subcommand)]
@@ -228,6 +314,20 @@ enum BenchCommand {
         scenario: String,
         #[arg(long, default_value_t = 2000)]
         episodes: u64,
+        #[command(flatten)]
+        map: MapArgs,
+    },
+    /// Belief update cost per step with 10 cars and 1 pedestrian, for each updater.
+    Updater {
+        #[arg(long, default_value = "previous,ensemble,particle")]
+        updater: String,
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
+        /// Steps per episode of the benchmark.
+        #[arg(long, default_value_t = 200)]
+        steps: u32,
+        #[arg(long, default_value_t = 5)]
+        episodes: u32,
         #[command(flatten)]
         map: MapArgs,
     },
@@ -498,6 +598,195 @@ fn run(cli: Cli) -> Result<()> {
             let map = Arc::new(map.load(&params)?);
             bench_mirror(&map, &params, &sc, episodes)
         }
+        Command::TrainBelief {
+            members,
+            trajectories,
+            validation,
+            hidden,
+            dense,
+            epochs,
+            batch,
+            lr,
+            steps,
+            seed,
+            sensor,
+            threads,
+            out,
+            map,
+        } => {
+            use safeturn::belief::{dataset, ensemble::EnsembleModel, train};
+            let spec = dataset::parse_sensor(&sensor)?;
+            let map = Arc::new(map.load(&params)?);
+            let cfg = train::TrainConfig {
+                members,
+                trajectories,
+                validation,
+                hidden,
+                dense,
+                epochs,
+                batch,
+                lr,
+                seed,
+                data: dataset::DataConfig {
+                    trajectories,
+                    steps,
+                    seed,
+                    birth: 0.05,
+                    sensor: spec,
+                },
+                sensor_name: sensor.clone(),
+            };
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()
+                .map_err(|e| Error::Other(format!("thread pool: {e}")))?;
+            let pb = indicatif::ProgressBar::new(1);
+            pb.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{msg:>10} [{elapsed_precise}] {wide_bar} {pos}/{len} sequences ({per_sec}, eta {eta})",
+                )
+                .expect("template"),
+            );
+            let (mut model, curve) = pool.install(|| train::train(&map, &params, &cfg, &pb))?;
+            pb.finish_and_clear();
+            let path = model.save(&out)?;
+            let write = |name: &str, text: String| -> Result<()> {
+                let p = out.join(name);
+                std::fs::write(&p, text).map_err(|e| Error::Write { path: p, source: e })
+            };
+            write("loss_curve.csv", train::curve_csv(&curve))?;
+            write("loss_curve.svg", train::curve_svg(&curve))?;
+            let loaded = EnsembleModel::load(&out)?;
+            if loaded != model {
+                return Err(Error::Other(format!(
+                    "{}: the reloaded model differs from the trained one",
+                    path.display()
+                )));
+            }
+            println!(
+                "wrote {} ({} + {} networks, {} parameters each, checksum {}), reload bit-identical; {:.0} s",
+                path.display(),
+                model.car.len(),
+                model.ped.len(),
+                model.meta.shape.len(),
+                model.meta.checksum,
+                model.meta.train_seconds
+            );
+            for p in curve.iter().filter(|p| p.epoch == epochs) {
+                println!(
+                    "  {:<10} member {}: train loss {:.4}, validation loss {:.4}",
+                    p.kind, p.member, p.train_loss, p.val_loss
+                );
+            }
+            Ok(())
+        }
+        Command::TrackEval {
+            updater,
+            models,
+            trajectories,
+            seed,
+            sensor,
+            steps,
+            out,
+            map,
+        } => {
+            use safeturn::belief::{dataset, tracking};
+            let spec = dataset::parse_sensor(&sensor)?;
+            let map = Arc::new(map.load(&params)?);
+            let kinds = UpdaterKind::parse_list(&updater)?;
+            let cfg = dataset::DataConfig {
+                trajectories,
+                steps,
+                seed,
+                birth: 0.05,
+                sensor: spec,
+            };
+            let episodes = dataset::simulate_many(&map, &params, &cfg, 0..trajectories as u64)?;
+            let specs = kinds
+                .into_iter()
+                .map(|k| UpdaterSpec::load(k, &models))
+                .collect::<Result<Vec<_>>>()?;
+            use rayon::prelude::*;
+            let rows = specs
+                .par_iter()
+                .map(|s| tracking::evaluate(&map, &episodes, s, &spec, seed))
+                .collect::<Result<Vec<_>>>()?;
+            println!(
+                "{} held-out trajectories (seed {seed}, sensor {sensor}), {} steps",
+                trajectories,
+                rows.first().map_or(0, |r| r.steps)
+            );
+            print!("{}", tracking::table(&rows));
+            if let Some(p) = &out {
+                eval::write_json_atomic(p, &rows)?;
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
+        Command::RenderBelief {
+            scenario,
+            updater,
+            models,
+            ego,
+            seed,
+            episode,
+            frames,
+            out,
+            map,
+        } => {
+            let sc = Scenario::get(&scenario)?;
+            let uk = UpdaterKind::parse(&updater)?;
+            let spec = UpdaterSpec::load(uk, &models)?;
+            let stay = match ego.as_str() {
+                "stay" => true,
+                "rule-based" => false,
+                _ => {
+                    return Err(Error::InvalidArgument(format!(
+                        "unknown --ego '{ego}'; valid: stay, rule-based"
+                    )));
+                }
+            };
+            let frames: Vec<u32> = frames
+                .split(',')
+                .map(|f| {
+                    f.trim().parse::<u32>().map_err(|_| {
+                        Error::InvalidArgument(format!("--frames: '{f}' is not a step number"))
+                    })
+                })
+                .collect::<Result<_>>()?;
+            let map = Arc::new(map.load(&params)?);
+            let ep_seed = safeturn::seed::episode_seed(seed, sc.name, episode);
+            let snaps = safeturn::render::capture_belief(
+                &map, &params, &sc, &spec, ep_seed, stay, &frames,
+            )?;
+            let title = format!(
+                "scenario {} · seed {seed} · episode {episode} · {} updater · ego {}",
+                sc.name,
+                spec.name(),
+                ego
+            );
+            let svg = safeturn::render::belief_svg(&map, &snaps, &title);
+            std::fs::write(&out, svg).map_err(|e| Error::Write {
+                path: out.clone(),
+                source: e,
+            })?;
+            println!("wrote {} ({} frames)", out.display(), snaps.len());
+            Ok(())
+        }
+        Command::Bench {
+            what:
+                BenchCommand::Updater {
+                    updater,
+                    models,
+                    steps,
+                    episodes,
+                    map,
+                },
+        } => {
+            let map = Arc::new(map.load(&params)?);
+            let kinds = UpdaterKind::parse_list(&updater)?;
+            bench_updater(&map, &params, &kinds, &models, steps, episodes)
+        }
         Command::Bench {
             what: BenchCommand::Sensor { calls, map },
         } => {
@@ -567,6 +856,90 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
         if threads == rayon::current_num_threads() {
             break;
         }
+    }
+    Ok(())
+}
+
+/// Update cost per step on a scene of 10 cars and 1 pedestrian driving through the junction
+/// (both buildings), observed by the evaluation sensor, one thread.
+fn bench_updater(
+    map: &Arc<Map>,
+    params: &Params,
+    kinds: &[UpdaterKind],
+    models: &std::path::Path,
+    steps: u32,
+    episodes: u32,
+) -> Result<()> {
+    use safeturn::scenario::SensorSpec;
+    if steps == 0 || episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--steps and --episodes must be at least 1".into(),
+        ));
+    }
+    let mut base = bench_scene(map)?;
+    base.pedestrians.truncate(1);
+    let mut sensor = Sensor::new(SensorSpec::EVALUATION)?;
+    // The observation stream: cars advance along their routes at their speed (wrapping back to
+    // the window entry), the pedestrian walks its crossing.
+    let mut obs = Vec::new();
+    for ep in 0..episodes {
+        sensor.reset(u64::from(ep));
+        let mut scene = base.clone();
+        let mut stream = Vec::new();
+        for t in 0..steps {
+            scene.step = t;
+            stream.push(sensor.observe(map, &scene));
+            for c in &mut scene.cars {
+                let (r, s) = c.route.expect("bench cars have routes");
+                let route = &map.routes[r];
+                let mut s = s + c.speed * params.dt;
+                if s > route.window_exit_s {
+                    s = route.window_entry_s;
+                }
+                let (p, h) = route.pose(s);
+                c.pos = p;
+                c.heading = h;
+                c.route = Some((r, s));
+            }
+            for p in &mut scene.pedestrians {
+                if let Some(on) = p.on.as_mut() {
+                    let len = map.crossings[on.crossing].path.length();
+                    on.s = (on.s + on.dir * p.speed * params.dt).rem_euclid(len);
+                    let (pos, _) = map.crossings[on.crossing].path.to_world(on.s, on.t);
+                    p.pos = pos;
+                }
+            }
+        }
+        obs.push(stream);
+    }
+    println!(
+        "belief update cost per step, {} cars + {} pedestrian, {} buildings, evaluation sensor, {} episodes x {} steps, 1 thread",
+        base.cars.len(),
+        base.pedestrians.len(),
+        base.obstacles.len(),
+        episodes,
+        steps
+    );
+    for &k in kinds {
+        let spec = UpdaterSpec::load(k, models)?;
+        let mut upd = spec.build(&SensorSpec::EVALUATION)?;
+        let mut tracks = 0usize;
+        let start = Instant::now();
+        for (ep, stream) in obs.iter().enumerate() {
+            upd.reset(ep as u64);
+            for o in stream {
+                upd.update(map, std::hint::black_box(o));
+                tracks += upd.belief().car_tracks().len() + upd.belief().pedestrian_tracks().len();
+            }
+        }
+        let wall = start.elapsed().as_secs_f64();
+        let n = f64::from(steps) * f64::from(episodes);
+        println!(
+            "  {:<10} {:>9.1} µs/step  ({:.1} tracks/step on average)",
+            k.name(),
+            1e6 * wall / n,
+            tracks as f64 / n
+        );
     }
     Ok(())
 }

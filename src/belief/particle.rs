@@ -141,6 +141,18 @@ fn gauss(x: f64, sigma: f64) -> f64 {
     (-(x * x) / (2.0 * s * s)).exp() / (s * (2.0 * std::f64::consts::PI).sqrt())
 }
 
+/// Likelihood of a measured speed: the sensor reports negative noisy speeds as 0, so a 0 has
+/// the probability mass Φ(−v/σ).
+fn speed_lik(measured: f64, v: f64, sigma: f64) -> f64 {
+    if measured <= 0.0 {
+        // Φ(−v/σ) via the complementary error function's logistic approximation.
+        let z = -v / sigma.max(1e-3);
+        1.0 / (1.0 + (-1.702 * z).exp()) / sigma.max(1e-3)
+    } else {
+        gauss(measured - v, sigma)
+    }
+}
+
 impl ParticleUpdater {
     pub fn new(cfg: ParticleConfig, sensor: SensorSpec) -> Self {
         ParticleUpdater {
@@ -196,7 +208,14 @@ impl ParticleUpdater {
         let dt = self.cfg.dt;
         match p {
             Particle::Car { route, s, v } => {
-                let a = self.cfg.car_accel_sigma * self.normal();
+                // A stopped car of the mirror holds its brake (no noise) until its rule lets it
+                // go: most stopped particles stay stopped.
+                let hold = *v <= 0.0 && self.rng.random_bool(0.8);
+                let a = if hold {
+                    0.0
+                } else {
+                    self.cfg.car_accel_sigma * self.normal()
+                };
                 *v = (*v + a * dt).clamp(0.0, self.cfg.speed_limit);
                 *s += *v * dt;
                 *s - map.vtypes.car.length / 2.0 <= map.routes[*route].window_exit_s
@@ -472,7 +491,7 @@ impl ParticleUpdater {
                     (1.0 - fnr)
                         * gauss(e.x, sp)
                         * gauss(e.y, sp)
-                        * gauss(m.speed - v, sv)
+                        * speed_lik(m.speed, v, sv)
                         * gauss(wrap_angle(m.heading - h), self.cfg.heading_sigma)
                 };
                 for (p, w) in parts.iter().zip(weights.iter_mut()) {
@@ -490,14 +509,17 @@ impl ParticleUpdater {
                     // expected likelihood of a detection of a real road user at its position.
                     parts = self.particles_from(map, is_car, m, sp, sv);
                     weights = vec![1.0; parts.len()];
-                    let visible = line_of_sight(front, m.pos, &scene.obstacles);
-                    let l_real = if visible {
-                        (1.0 - fnr) / (4.0 * std::f64::consts::PI * sp * sp)
-                            / (2.0 * std::f64::consts::PI.sqrt() * sv)
-                            / (2.0 * std::f64::consts::PI.sqrt() * self.cfg.heading_sigma)
-                    } else {
-                        0.0
-                    };
+                    // A real road user is where the ego can see it: the share of the new
+                    // particles in sight.
+                    let visible = parts
+                        .iter()
+                        .filter(|p| line_of_sight(front, Self::pose(map, p).0, &scene.obstacles))
+                        .count() as f64
+                        / parts.len().max(1) as f64;
+                    let l_real = visible * (1.0 - fnr)
+                        / (4.0 * std::f64::consts::PI * sp * sp)
+                        / (2.0 * std::f64::consts::PI.sqrt() * sv)
+                        / (2.0 * std::f64::consts::PI.sqrt() * self.cfg.heading_sigma);
                     let prior = r.max(self.cfg.p_new_real);
                     r = prior * l_real / (prior * l_real + (1.0 - prior) * kappa);
                 } else {

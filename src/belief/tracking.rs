@@ -4,8 +4,8 @@
 //!
 //! At every step, for every true road user: its estimate is the most likely scene's entry with
 //! its id, otherwise the nearest reported entry of the same kind that is not another true road
-//! user (a hidden-entity track or a phantom's track); with no such entry it is *missed* (not in
-//! the RMSE, counted in the coverage). Presence, per kind and step: the label is whether a road
+//! user (a hidden-entity track or a phantom's track) within [`MATCH_GATE`]; with no such entry
+//! it is *missed* (not in the RMSE, counted in the coverage). Presence, per kind and step: the label is whether a road
 //! user of that kind is in the window (the data have at most one of each), the score the largest
 //! presence of the updater's tracks of that kind (the pass-through: 1 if anything of that kind
 //! is detected).
@@ -19,6 +19,9 @@ use crate::geometry::Vec2;
 use crate::map::Map;
 use crate::scenario::SensorSpec;
 use crate::sensor::{ego_front, line_of_sight};
+
+/// Largest distance at which a track of another id counts as the estimate of a road user (m).
+pub const MATCH_GATE: f64 = 10.0;
 
 #[derive(Debug, Clone, Default)]
 struct Acc {
@@ -146,7 +149,7 @@ pub fn evaluate(
                         best = Some((d, false));
                     }
                 }
-                best.map(|b| b.0)
+                best.map(|b| b.0).filter(|&d| d <= MATCH_GATE)
             };
             for c in &truth.cars {
                 let e = estimate(c.id, c.pos, &mut ml.cars.iter().map(|x| (x.id, x.pos)));
@@ -217,7 +220,7 @@ pub fn evaluate(
 /// The Markdown table of tracking rows.
 pub fn table(rows: &[TrackingRow]) -> String {
     let mut s = String::from(
-        "| updater | car RMSE visible (m) | car RMSE occluded (m) [covered] | ped RMSE visible (m) | ped RMSE occluded (m) [covered] | presence Brier | presence AUC | false alarms | µs/step |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| updater | car RMSE visible (m) [covered] | car RMSE occluded (m) [covered] | ped RMSE visible (m) [covered] | ped RMSE occluded (m) [covered] | presence Brier | presence AUC | false alarms | µs/step |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     let f = |x: f64| {
         if x.is_nan() {
@@ -228,12 +231,14 @@ pub fn table(rows: &[TrackingRow]) -> String {
     };
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {} [{:.0}%] | {} | {} [{:.0}%] | {:.3} | {:.3} | {:.1}% | {:.0} |\n",
+            "| {} | {} [{:.0}%] | {} [{:.0}%] | {} [{:.0}%] | {} [{:.0}%] | {:.3} | {:.3} | {:.1}% | {:.0} |\n",
             r.updater,
             f(r.car_visible_rmse),
+            100.0 * r.car_visible_coverage,
             f(r.car_occluded_rmse),
             100.0 * r.car_occluded_coverage,
             f(r.ped_visible_rmse),
+            100.0 * r.ped_visible_coverage,
             f(r.ped_occluded_rmse),
             100.0 * r.ped_occluded_coverage,
             r.presence_brier,

@@ -1,5 +1,6 @@
 //! The safe rule-based policy (paper §IV-B): the rule-based action when the model checker
-//! deems it safe, otherwise the safest action.
+//! deems it safe, otherwise the safest action. P_S is taken over the belief (QMDP over its
+//! hypotheses, then the min over the decomposed scenes: `PsTable::ps_belief`).
 
 use super::{Policy, RuleBased};
 use crate::belief::Belief;
@@ -28,7 +29,7 @@ impl Policy for SafeRuleBased {
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
         let a = self.rule.act(map, params, belief);
-        let ps = self.table.ps_scene(map, belief.most_likely());
+        let ps = self.table.ps_belief(map, belief);
         if safe_actions(&ps, self.table.meta.checker.threshold)[a] {
             a
         } else {
