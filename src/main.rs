@@ -657,7 +657,7 @@ fn run(cli: Cli) -> Result<()> {
             write("loss_curve.csv", train::curve_csv(&curve))?;
             write("loss_curve.svg", train::curve_svg(&curve))?;
             let loaded = EnsembleModel::load(&out)?;
-            if loaded != model {
+            if !loaded.same_weights(&model) || loaded.meta != model.meta {
                 return Err(Error::Other(format!(
                     "{}: the reloaded model differs from the trained one",
                     path.display()
@@ -823,7 +823,9 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
                         (
                             MirrorWorld::new(map.clone(), *params, sc.clone()),
                             sensor.clone(),
-                            safeturn::belief::UpdaterSpec::from(UpdaterKind::Previous).build(&sc.sensor).expect("pass-through"),
+                            safeturn::belief::UpdaterSpec::from(UpdaterKind::Previous)
+                                .build(&sc.sensor)
+                                .expect("pass-through"),
                             safeturn::policy::RuleBased,
                         )
                     },

@@ -431,7 +431,6 @@ fn draw_net(cv: &mut Canvas, map: &Map, ego_pos: Vec2) {
         ],
         r##"fill="none" stroke="#888" stroke-width="1" stroke-dasharray="3 5""##,
     );
-
 }
 
 /// One frame of a belief picture.
@@ -558,7 +557,9 @@ pub fn belief_svg(map: &Map, frames: &[BeliefFrame], title: &str) -> String {
             };
             cv.boxed(
                 &Scene::car_box(map, car),
-                &format!(r##"fill="none" stroke="{stroke}" stroke-width="3" stroke-dasharray="5 3""##),
+                &format!(
+                    r##"fill="none" stroke="{stroke}" stroke-width="3" stroke-dasharray="5 3""##
+                ),
             );
         }
         for t in f.belief.car_tracks() {

@@ -499,7 +499,9 @@ fn perfect_sensor_pipeline_equals_acting_on_the_truth() {
         for seed in 0..30u64 {
             let mut w = MirrorWorld::new(m.clone(), params, sc.clone());
             let mut s = Sensor::new(sc.sensor).unwrap();
-            let mut u = UpdaterKind::Previous.build();
+            let mut u = safeturn::belief::UpdaterSpec::from(UpdaterKind::Previous)
+                .build(&sc.sensor)
+                .unwrap();
             let mut p = PolicyKind::RuleBased.build(&Default::default()).unwrap();
             let mut actions = Vec::new();
             let ctl = Controller {

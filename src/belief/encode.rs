@@ -47,7 +47,12 @@ impl Encoder {
     }
 
     /// The input vector of one step.
-    pub fn input(&self, ego: &EgoState, entity: Option<Kin>, obstacle: Option<&Obstacle>) -> [f32; INPUTS] {
+    pub fn input(
+        &self,
+        ego: &EgoState,
+        entity: Option<Kin>,
+        obstacle: Option<&Obstacle>,
+    ) -> [f32; INPUTS] {
         let mut x = [0f32; INPUTS];
         self.kin(
             &Kin {

@@ -90,6 +90,24 @@ impl EnsembleModel {
         }
     }
 
+    /// Whether two models have bit-identical weights and the same shapes and checksum.
+    pub fn same_weights(&self, other: &EnsembleModel) -> bool {
+        let bits = |a: &[Lstm<f32>], b: &[Lstm<f32>]| {
+            a.len() == b.len()
+                && a.iter().zip(b).all(|(x, y)| {
+                    x.shape == y.shape
+                        && x.params.len() == y.params.len()
+                        && x.params
+                            .iter()
+                            .zip(&y.params)
+                            .all(|(p, q)| p.to_bits() == q.to_bits())
+                })
+        };
+        bits(&self.car, &other.car)
+            && bits(&self.ped, &other.ped)
+            && self.meta.checksum == other.meta.checksum
+    }
+
     fn all(&self) -> Vec<&Lstm<f32>> {
         self.car.iter().chain(&self.ped).collect()
     }
@@ -107,15 +125,30 @@ impl EnsembleModel {
         };
         std::fs::create_dir_all(dir).map_err(werr(dir))?;
         self.meta.checksum = self.checksum();
+        // Short decimals, so that the header survives a JSON round trip exactly.
+        let round = |x: f64| {
+            if x.is_finite() && x != 0.0 {
+                let k = 10f64.powi(5 - x.abs().log10().floor() as i32);
+                (x * k).round() / k
+            } else {
+                x
+            }
+        };
+        for v in &mut self.meta.val_loss {
+            *v = round(*v);
+        }
+        self.meta.train_seconds = round(self.meta.train_seconds);
         let header = serde_json::to_vec(&self.meta).map_err(|e| Error::Other(e.to_string()))?;
         let path = dir.join(Self::FILE);
         let mut f = std::fs::File::create(&path).map_err(werr(&path))?;
         f.write_all(MAGIC).map_err(werr(&path))?;
-        f.write_all(&FORMAT_VERSION.to_le_bytes()).map_err(werr(&path))?;
+        f.write_all(&FORMAT_VERSION.to_le_bytes())
+            .map_err(werr(&path))?;
         f.write_all(&(header.len() as u64).to_le_bytes())
             .map_err(werr(&path))?;
         f.write_all(&header).map_err(werr(&path))?;
-        f.write_all(&weight_bytes(&self.all())).map_err(werr(&path))?;
+        f.write_all(&weight_bytes(&self.all()))
+            .map_err(werr(&path))?;
         let pretty =
             serde_json::to_string_pretty(&self.meta).map_err(|e| Error::Other(e.to_string()))?;
         let sp = dir.join("settings.json");
@@ -304,10 +337,7 @@ impl BeliefUpdater for EnsembleUpdater {
                 }
             };
             self.trackers[i].observed = true;
-            inputs.push((
-                i,
-                enc.input(&scene.ego, Some(kin), scene.obstacles.first()),
-            ));
+            inputs.push((i, enc.input(&scene.ego, Some(kin), scene.obstacles.first())));
         }
         for (i, t) in self.trackers.iter().enumerate() {
             if !t.observed {
@@ -330,8 +360,9 @@ impl BeliefUpdater for EnsembleUpdater {
             t.presence = sum / nets.len() as f64;
         }
         let thr = self.threshold;
-        self.trackers
-            .retain(|t| t.observed || t.hidden.is_some() || t.presence > thr || is_hidden_tracker(t.id));
+        self.trackers.retain(|t| {
+            t.observed || t.hidden.is_some() || t.presence > thr || is_hidden_tracker(t.id)
+        });
         let mut cars = Vec::new();
         let mut peds = Vec::new();
         for t in &self.trackers {

@@ -29,6 +29,8 @@
 //! weight quantiles (k + ½)/K. Systematic resampling every step, seeded from the episode seed
 //! ([`Stream::Belief`]): the filter is deterministic given its seed and observations.
 
+#![allow(clippy::needless_range_loop)] // index loops over parallel arrays read best here
+
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -220,7 +222,13 @@ impl ParticleUpdater {
                 *s += *v * dt;
                 *s - map.vtypes.car.length / 2.0 <= map.routes[*route].window_exit_s
             }
-            Particle::Ped { crossing, s, dir, v, .. } => {
+            Particle::Ped {
+                crossing,
+                s,
+                dir,
+                v,
+                ..
+            } => {
                 let a = self.cfg.ped_accel_sigma * self.normal();
                 *v = (*v + a * dt).clamp(0.0, PHANTOM_MAX_SPEED);
                 *s += *dir * *v * dt;
@@ -273,7 +281,14 @@ impl ParticleUpdater {
 
     /// Particles around a detection: on every car route compatible with it (or the nearest),
     /// or on its crossing (or the nearest).
-    fn particles_from(&mut self, map: &Map, is_car: bool, m: Meas, sp: f64, sv: f64) -> Vec<Particle> {
+    fn particles_from(
+        &mut self,
+        map: &Map,
+        is_car: bool,
+        m: Meas,
+        sp: f64,
+        sv: f64,
+    ) -> Vec<Particle> {
         let n = self.cfg.particles;
         let mut out = Vec::with_capacity(n);
         if is_car {
@@ -308,7 +323,9 @@ impl ParticleUpdater {
                 });
             }
         } else {
-            let on = map.match_crossing(m.pos, m.heading).map(|c| (c.crossing, c.s, c.t, c.dir));
+            let on = map
+                .match_crossing(m.pos, m.heading)
+                .map(|c| (c.crossing, c.s, c.t, c.dir));
             let on = on.or_else(|| {
                 let mut best: Option<(f64, (CrossingId, f64, f64, f64))> = None;
                 for (k, c) in map.crossings.iter().enumerate() {
@@ -316,7 +333,10 @@ impl ParticleUpdater {
                     if best.is_none_or(|b| f.t.abs() < b.0) {
                         let along = crate::geometry::unit(c.path.heading_at(f.s))
                             .dot(&crate::geometry::unit(m.heading));
-                        best = Some((f.t.abs(), (k, f.s, f.t, if along >= 0.0 { 1.0 } else { -1.0 })));
+                        best = Some((
+                            f.t.abs(),
+                            (k, f.s, f.t, if along >= 0.0 { 1.0 } else { -1.0 }),
+                        ));
                     }
                 }
                 best.map(|b| b.1)
@@ -397,7 +417,7 @@ impl ParticleUpdater {
         let u0: f64 = self.rng.random_range(0.0..1.0);
         let t = &mut self.tracks[ti];
         let total: f64 = t.weights.iter().sum();
-        if !(total > 0.0) || t.particles.is_empty() {
+        if total.is_nan() || total <= 0.0 || t.particles.is_empty() {
             return;
         }
         self.scratch.clear();
@@ -416,7 +436,14 @@ impl ParticleUpdater {
         t.weights.resize(n, 1.0 / n as f64);
     }
 
-    fn step_track(&mut self, map: &Map, ego: &EgoState, scene: &Scene, ti: usize, meas: Option<Meas>) {
+    fn step_track(
+        &mut self,
+        map: &Map,
+        ego: &EgoState,
+        scene: &Scene,
+        ti: usize,
+        meas: Option<Meas>,
+    ) {
         let front = ego_front(map, ego);
         // Predict.
         let mut parts = std::mem::take(&mut self.tracks[ti].particles);
@@ -442,9 +469,17 @@ impl ParticleUpdater {
             };
             let b = self.cfg.birth * share;
             let r_new = r + (1.0 - r) * b;
-            let beta = if r_new > 0.0 { (1.0 - r) * b / r_new } else { 0.0 };
+            let beta = if r_new > 0.0 {
+                (1.0 - r) * b / r_new
+            } else {
+                0.0
+            };
             let nb = (self.cfg.particles / 8).max(1);
-            let scale = if alive > 0.0 { (1.0 - beta) / alive } else { 0.0 };
+            let scale = if alive > 0.0 {
+                (1.0 - beta) / alive
+            } else {
+                0.0
+            };
             let beta = if alive > 0.0 { beta } else { 1.0 };
             for w in weights.iter_mut() {
                 *w *= scale;
@@ -530,14 +565,19 @@ impl ParticleUpdater {
         let t = &mut self.tracks[ti];
         t.particles = parts;
         t.weights = weights;
-        t.r = if r.is_finite() { r.clamp(0.0, 1.0) } else { 0.0 };
+        t.r = if r.is_finite() {
+            r.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let total: f64 = t.weights.iter().sum();
-        if !(total > 0.0) || t.particles.is_empty() {
+        if total.is_nan() || total <= 0.0 || t.particles.is_empty() {
             // Nothing left: a hidden track restarts from its prior with r = 0.
             t.r = 0.0;
             if let Some(h) = hidden {
                 let n = self.cfg.particles;
-                let ps: Vec<Particle> = (0..n).map(|_| self.prior_particle(map, h, false)).collect();
+                let ps: Vec<Particle> =
+                    (0..n).map(|_| self.prior_particle(map, h, false)).collect();
                 let t = &mut self.tracks[ti];
                 t.particles = ps;
                 t.weights = vec![1.0 / n as f64; n];
@@ -552,7 +592,7 @@ impl ParticleUpdater {
         let total: f64 = t.weights.iter().sum();
         let mut cars = Vec::new();
         let mut peds = Vec::new();
-        if !(total > 0.0) {
+        if total.is_nan() || total <= 0.0 {
             return (cars, peds);
         }
         let mut c = 0.0;
@@ -574,7 +614,11 @@ impl ParticleUpdater {
                     route: None,
                 })),
                 Particle::Ped {
-                    crossing, s, t: lat, dir, ..
+                    crossing,
+                    s,
+                    t: lat,
+                    dir,
+                    ..
                 } => peds.push(Some(Pedestrian {
                     id: t.id,
                     pos,

@@ -183,7 +183,11 @@ pub fn evaluate(
                 .fold(0.0, f64::max);
             for (p, y, reported) in [
                 (pc, !truth.cars.is_empty(), !ml.cars.is_empty()),
-                (pp, !truth.pedestrians.is_empty(), !ml.pedestrians.is_empty()),
+                (
+                    pp,
+                    !truth.pedestrians.is_empty(),
+                    !ml.pedestrians.is_empty(),
+                ),
             ] {
                 let yv = if y { 1.0 } else { 0.0 };
                 brier += (p - yv) * (p - yv);

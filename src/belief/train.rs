@@ -206,8 +206,20 @@ pub fn curve_svg(curve: &[LossPoint]) -> String {
         .flat_map(|p| [p.train_loss, p.val_loss])
         .filter(|v| v.is_finite() && *v > 0.0)
         .collect();
-    let lo = vals.iter().cloned().fold(f64::MAX, f64::min).max(1e-6).log10().floor();
-    let hi = vals.iter().cloned().fold(f64::MIN, f64::max).max(1e-6).log10().ceil();
+    let lo = vals
+        .iter()
+        .cloned()
+        .fold(f64::MAX, f64::min)
+        .max(1e-6)
+        .log10()
+        .floor();
+    let hi = vals
+        .iter()
+        .cloned()
+        .fold(f64::MIN, f64::max)
+        .max(1e-6)
+        .log10()
+        .ceil();
     let hi = if hi <= lo { lo + 1.0 } else { hi };
     let x = |e: f64| ml + (e - 1.0) / (epochs - 1.0) * (w - ml - mr);
     let y = |v: f64| mt + (hi - v.max(1e-9).log10()) / (hi - lo) * (h - mt - mb);

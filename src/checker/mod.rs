@@ -246,8 +246,9 @@ impl PsTable {
     pub fn ps_belief(&self, map: &Map, belief: &crate::belief::Belief) -> [f64; 4] {
         use crate::belief::Track;
         let scene = belief.most_likely();
-        let cars: Vec<Option<&Track<Car>>> =
-            std::iter::once(None).chain(belief.cars().map(Some)).collect();
+        let cars: Vec<Option<&Track<Car>>> = std::iter::once(None)
+            .chain(belief.cars().map(Some))
+            .collect();
         let peds: Vec<Option<&Track<Pedestrian>>> = std::iter::once(None)
             .chain(belief.pedestrians().map(Some))
             .collect();

@@ -129,7 +129,9 @@ pub fn evaluate(
                 (
                     MirrorWorld::new(map.clone(), *params, scenario.clone()),
                     sensor.clone(),
-                    updater.build(&scenario.sensor).expect("updater built above"),
+                    updater
+                        .build(&scenario.sensor)
+                        .expect("updater built above"),
                     pol,
                 )
             },

@@ -11,6 +11,8 @@
 //! last), zeroed when the target entity is absent, plus the binary cross-entropy of the last
 //! output read as a presence logit; averaged over the steps of the sequence.
 
+#![allow(clippy::needless_range_loop)] // index loops over parallel arrays read best here
+
 use std::ops::{Add, AddAssign, Div, Mul, MulAssign, Neg, Sub, SubAssign};
 
 use rand::RngExt;
@@ -352,10 +354,7 @@ impl<R: Real> Lstm<R> {
             let (hp, cp): (&[R], &[R]) = if t == 0 {
                 (&zeros, &zeros)
             } else {
-                (
-                    &tape.h[(t - 1) * h..t * h],
-                    &tape.c[(t - 1) * h..t * h],
-                )
+                (&tape.h[(t - 1) * h..t * h], &tape.c[(t - 1) * h..t * h])
             };
             let g = &mut tape.gates[t * 4 * h..(t + 1) * 4 * h];
             for r in 0..4 * h {
