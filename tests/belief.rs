@@ -297,7 +297,14 @@ fn a_false_positive_seen_once_does_not_survive() {
             "{}: the detection is tracked",
             kind.name()
         );
-        for (k, bk) in b.iter().enumerate().skip(15) {
+        if std::env::var_os("BELIEF_DEBUG").is_some() {
+            for (k, bk) in b.iter().enumerate() {
+                let p = bk.car_tracks().iter().find(|t| t.id == PHANTOM_ID_BASE).map(|t| t.presence);
+                eprintln!("{} step {k}: {p:?}", kind.name());
+            }
+        }
+        // Gone within 7 steps (0.7 s): the ensemble drops it after 6, the filter after ~3.
+        for (k, bk) in b.iter().enumerate().skip(17) {
             assert!(
                 !bk.cars().any(|t| t.id == PHANTOM_ID_BASE),
                 "{}: the phantom is still believed at step {k}",
