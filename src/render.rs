@@ -591,19 +591,19 @@ pub fn belief_svg(map: &Map, frames: &[BeliefFrame], title: &str) -> String {
         let mut tracks: Vec<_> = f.belief.car_tracks().iter().collect();
         tracks.sort_by_key(|t| std::cmp::Reverse(t.id));
         for (k, t) in tracks.iter().take(3).enumerate() {
-            let gx = pw + 20.0 + 45.0 * k as f64;
+            let gx = pw + 12.0 + 46.0 * k as f64;
             let (gy, gh) = (TITLE_H + 40.0, ph - 120.0);
             let fill = t.presence.clamp(0.0, 1.0) * gh;
             let label = if crate::belief::ensemble::is_hidden_tracker(t.id) {
-                "hidden".to_string()
+                "hid.".to_string()
             } else if is_phantom(t.id) {
                 "phantom".to_string()
             } else {
-                format!("car {}", t.id)
+                format!("id {}", t.id)
             };
             let _ = writeln!(
                 cv.out,
-                r##"<rect x="{gx:.1}" y="{gy:.1}" width="30" height="{gh:.1}" fill="white" stroke="#333" stroke-width="2"/><rect x="{gx:.1}" y="{:.1}" width="30" height="{fill:.1}" fill="{HYP_FILL}"/><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#d62728" stroke-width="2"/><text x="{gx:.1}" y="{:.1}" font-size="16" font-family="sans-serif">{}</text><text x="{gx:.1}" y="{:.1}" font-size="16" font-family="sans-serif">{:.2}</text>"##,
+                r##"<rect x="{gx:.1}" y="{gy:.1}" width="30" height="{gh:.1}" fill="white" stroke="#333" stroke-width="2"/><rect x="{gx:.1}" y="{:.1}" width="30" height="{fill:.1}" fill="{HYP_FILL}"/><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#d62728" stroke-width="2"/><text x="{gx:.1}" y="{:.1}" font-size="13" font-family="sans-serif">{}</text><text x="{gx:.1}" y="{:.1}" font-size="15" font-family="sans-serif">{:.2}</text>"##,
                 gy + gh - fill,
                 gx - 4.0,
                 gy + gh * (1.0 - f.belief.threshold()),

@@ -11,6 +11,11 @@
 //!   "not detected" encoding from the start: they look for entities hidden behind it;
 //! - member k's hypothesis is its predicted state when its presence output exceeds the
 //!   threshold, absent otherwise; the track's presence is the members' mean.
+//! - **visibility gate** (not in the original; [`EnsembleUpdater::visibility_gate`], on by
+//!   default): a hypothesis of a hidden-entity tracker that lies in plain sight of the ego is
+//!   set to absent, since such an entity would have been detected (up to the miss rate). The
+//!   scaled-down networks place hidden cars in view ~10 m from the junction, and without the
+//!   gate the rule-based ego waits for them until the timeout in scenario b (docs/belief.md).
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -247,6 +252,8 @@ struct Tracker {
 pub struct EnsembleUpdater {
     model: Arc<EnsembleModel>,
     threshold: f64,
+    /// Drop hypotheses of hidden-entity trackers that the ego could see.
+    pub visibility_gate: bool,
     trackers: Vec<Tracker>,
     started: bool,
     scratch: Scratch<f32>,
@@ -258,6 +265,7 @@ impl EnsembleUpdater {
         EnsembleUpdater {
             model,
             threshold: PRESENCE_THRESHOLD,
+            visibility_gate: true,
             trackers: Vec::new(),
             started: false,
             scratch: Scratch::default(),
@@ -365,7 +373,13 @@ impl BeliefUpdater for EnsembleUpdater {
         });
         let mut cars = Vec::new();
         let mut peds = Vec::new();
+        let front = crate::sensor::ego_front(map, &scene.ego);
+        let gate = self.visibility_gate;
+        let in_view = |hidden: bool, pos| {
+            gate && hidden && crate::sensor::line_of_sight(front, pos, &scene.obstacles)
+        };
         for t in &self.trackers {
+            let hid = t.hidden.is_some() || is_hidden_tracker(t.id);
             match t.kind {
                 Kind::Car => {
                     let hyps = t
@@ -373,7 +387,7 @@ impl BeliefUpdater for EnsembleUpdater {
                         .iter()
                         .map(|y| {
                             let (k, p) = enc.decode(y);
-                            (p > thr).then_some(Car {
+                            (p > thr && !in_view(hid, k.pos)).then_some(Car {
                                 id: t.id,
                                 pos: k.pos,
                                 heading: k.heading,
@@ -395,7 +409,7 @@ impl BeliefUpdater for EnsembleUpdater {
                         .iter()
                         .map(|y| {
                             let (k, p) = enc.decode(y);
-                            (p > thr).then(|| Pedestrian {
+                            (p > thr && !in_view(hid, k.pos)).then(|| Pedestrian {
                                 id: t.id,
                                 pos: k.pos,
                                 heading: k.heading,

@@ -312,6 +312,8 @@ impl UpdaterKind {
 #[derive(Debug, Clone)]
 pub struct UpdaterSpec {
     pub kind: UpdaterKind,
+    /// The ensemble's visibility gate (see [`ensemble`]).
+    pub visibility_gate: bool,
     pub ensemble: Option<Arc<ensemble::EnsembleModel>>,
     pub particle: particle::ParticleConfig,
 }
@@ -320,6 +322,7 @@ impl From<UpdaterKind> for UpdaterSpec {
     fn from(kind: UpdaterKind) -> Self {
         UpdaterSpec {
             kind,
+            visibility_gate: true,
             ensemble: None,
             particle: particle::ParticleConfig::default(),
         }
@@ -357,7 +360,9 @@ impl UpdaterSpec {
                             .into(),
                     )
                 })?;
-                Box::new(ensemble::EnsembleUpdater::new(m))
+                let mut u = ensemble::EnsembleUpdater::new(m);
+                u.visibility_gate = self.visibility_gate;
+                Box::new(u)
             }
             UpdaterKind::Particle => Box::new(particle::ParticleUpdater::new(
                 self.particle.clone(),
