@@ -299,7 +299,11 @@ fn a_false_positive_seen_once_does_not_survive() {
         );
         if std::env::var_os("BELIEF_DEBUG").is_some() {
             for (k, bk) in b.iter().enumerate() {
-                let p = bk.car_tracks().iter().find(|t| t.id == PHANTOM_ID_BASE).map(|t| t.presence);
+                let p = bk
+                    .car_tracks()
+                    .iter()
+                    .find(|t| t.id == PHANTOM_ID_BASE)
+                    .map(|t| t.presence);
                 eprintln!("{} step {k}: {p:?}", kind.name());
             }
         }

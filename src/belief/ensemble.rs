@@ -16,6 +16,11 @@
 //!   set to absent, since such an entity would have been detected (up to the miss rate). The
 //!   scaled-down networks place hidden cars in view ~10 m from the junction, and without the
 //!   gate the rule-based ego waits for them until the timeout in scenario b (docs/belief.md).
+//!   The same holds for a lost track after [`LOST_GATE_MISSES`] consecutive misses, and a new
+//!   id first detected where the ego cannot see is not tracked (it can only be a phantom);
+//!   without these, phantoms of an occluded scene turn into permanent hidden-car trackers.
+//!   Likewise a lost track detected fewer than [`CONFIRM_HITS`] times is dropped after
+//!   [`LOST_GATE_MISSES`] misses (M-of-N track confirmation).
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -39,6 +44,12 @@ const MAGIC: &[u8; 8] = b"STBELIEF";
 /// Ids of the hidden-entity trackers: cars from here, pedestrians from `HIDDEN_PED_ID`.
 pub const HIDDEN_CAR_ID: EntityId = 4_000_000_000;
 pub const HIDDEN_PED_ID: EntityId = 4_100_000_000;
+
+/// Consecutive misses after which a lost track's hypotheses in plain sight are dropped.
+pub const LOST_GATE_MISSES: u32 = 3;
+
+/// Detections after which a track is confirmed (kept while lost and out of sight).
+pub const CONFIRM_HITS: u32 = 3;
 
 pub fn is_hidden_tracker(id: EntityId) -> bool {
     id >= HIDDEN_CAR_ID
@@ -247,6 +258,10 @@ struct Tracker {
     outputs: Vec<[f32; OUTPUTS]>,
     presence: f64,
     observed: bool,
+    /// Consecutive steps without a detection.
+    misses: u32,
+    /// Detections so far.
+    hits: u32,
 }
 
 pub struct EnsembleUpdater {
@@ -283,6 +298,8 @@ impl EnsembleUpdater {
             outputs: vec![[0.0; OUTPUTS]; nets.len()],
             presence: 0.0,
             observed: false,
+            misses: 0,
+            hits: 0,
         }
     }
 
@@ -331,6 +348,7 @@ impl BeliefUpdater for EnsembleUpdater {
                     .map(|p| (p.id, Kind::Pedestrian, ped_kin(p))),
             );
         let mut inputs: Vec<(usize, [f32; INPUTS])> = Vec::new();
+        let front = crate::sensor::ego_front(map, &scene.ego);
         for (id, kind, kin) in detections {
             let i = match self
                 .trackers
@@ -338,6 +356,12 @@ impl BeliefUpdater for EnsembleUpdater {
                 .position(|t| t.id == id && t.kind == kind)
             {
                 Some(i) => i,
+                None if self.visibility_gate
+                    && !crate::sensor::line_of_sight(front, kin.pos, &scene.obstacles) =>
+                {
+                    // A first detection where the ego cannot see: not a real road user.
+                    continue;
+                }
                 None => {
                     let t = self.tracker(id, kind, None);
                     self.trackers.push(t);
@@ -345,10 +369,13 @@ impl BeliefUpdater for EnsembleUpdater {
                 }
             };
             self.trackers[i].observed = true;
+            self.trackers[i].misses = 0;
+            self.trackers[i].hits = self.trackers[i].hits.saturating_add(1);
             inputs.push((i, enc.input(&scene.ego, Some(kin), scene.obstacles.first())));
         }
-        for (i, t) in self.trackers.iter().enumerate() {
+        for (i, t) in self.trackers.iter_mut().enumerate() {
             if !t.observed {
+                t.misses = t.misses.saturating_add(1);
                 let obstacle = match t.hidden {
                     Some(j) => scene.obstacles.get(j),
                     None => scene.obstacles.first(),
@@ -373,16 +400,28 @@ impl BeliefUpdater for EnsembleUpdater {
         });
         let mut cars = Vec::new();
         let mut peds = Vec::new();
-        let front = crate::sensor::ego_front(map, &scene.ego);
         let gate = self.visibility_gate;
         let in_view = |hidden: bool, pos| {
             gate && hidden && crate::sensor::line_of_sight(front, pos, &scene.obstacles)
         };
+        let mut drop: Vec<(EntityId, Kind)> = Vec::new();
+        // A lost track all of whose hypotheses were gated is gone for good.
+        // So is an unconfirmed one (fewer than CONFIRM_HITS detections) after as many misses:
+        // a real road user in sight is detected 9 times in 10, a phantom once.
+        fn lost_gone<T>(t: &Tracker, hyps: &[Option<T>], gate: bool) -> bool {
+            !t.observed
+                && t.hidden.is_none()
+                && !is_hidden_tracker(t.id)
+                && t.misses >= LOST_GATE_MISSES
+                && (hyps.iter().all(Option::is_none) || (gate && t.hits < CONFIRM_HITS))
+        }
         for t in &self.trackers {
-            let hid = t.hidden.is_some() || is_hidden_tracker(t.id);
+            // Hidden-entity trackers, and lost ones after LOST_GATE_MISSES misses (a real road
+            // user in plain sight is missed that often with probability 0.1^3).
+            let hid = t.hidden.is_some() || is_hidden_tracker(t.id) || t.misses >= LOST_GATE_MISSES;
             match t.kind {
                 Kind::Car => {
-                    let hyps = t
+                    let hyps: Vec<Option<Car>> = t
                         .outputs
                         .iter()
                         .map(|y| {
@@ -396,6 +435,10 @@ impl BeliefUpdater for EnsembleUpdater {
                             })
                         })
                         .collect();
+                    if lost_gone(t, &hyps, gate) {
+                        drop.push((t.id, t.kind));
+                        continue;
+                    }
                     cars.push(Track {
                         id: t.id,
                         presence: t.presence,
@@ -404,7 +447,7 @@ impl BeliefUpdater for EnsembleUpdater {
                     });
                 }
                 Kind::Pedestrian => {
-                    let hyps = t
+                    let hyps: Vec<Option<Pedestrian>> = t
                         .outputs
                         .iter()
                         .map(|y| {
@@ -423,6 +466,10 @@ impl BeliefUpdater for EnsembleUpdater {
                             })
                         })
                         .collect();
+                    if lost_gone(t, &hyps, gate) {
+                        drop.push((t.id, t.kind));
+                        continue;
+                    }
                     peds.push(Track {
                         id: t.id,
                         presence: t.presence,
@@ -431,6 +478,10 @@ impl BeliefUpdater for EnsembleUpdater {
                     });
                 }
             }
+        }
+        if !drop.is_empty() {
+            self.trackers
+                .retain(|t| !drop.iter().any(|&(id, k)| t.id == id && t.kind == k));
         }
         self.belief = Belief::from_tracks(
             map,
