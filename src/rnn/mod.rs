@@ -89,13 +89,25 @@ pub fn tanh<R: Real>(x: R) -> R {
     R::of(2.0) * sigmoid(R::of(2.0) * x) - R::of(1.0)
 }
 
+/// Dot product with eight partial sums, so that it vectorises (a single running sum cannot be
+/// reordered by the compiler).
 #[inline]
 fn dot<R: Real>(a: &[R], b: &[R]) -> R {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [R::default(); 8];
+    let mut ca = a.chunks_exact(8);
+    let mut cb = b.chunks_exact(8);
+    for (x, y) in (&mut ca).zip(&mut cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
     let mut s = R::default();
-    for (x, y) in a.iter().zip(b) {
+    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
         s += *x * *y;
     }
-    s
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + s
 }
 
 #[inline]
