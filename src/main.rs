@@ -269,6 +269,10 @@ enum Command {
         sensor: String,
         #[arg(long, default_value_t = 400)]
         steps: u32,
+        /// Switch off the ensemble's visibility gate and track confirmation (the original's
+        /// bookkeeping).
+        #[arg(long)]
+        no_gate: bool,
         /// JSON output.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -687,6 +691,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             sensor,
             steps,
+            no_gate,
             out,
             map,
         } => {
@@ -704,7 +709,12 @@ fn run(cli: Cli) -> Result<()> {
             let episodes = dataset::simulate_many(&map, &params, &cfg, 0..trajectories as u64)?;
             let specs = kinds
                 .into_iter()
-                .map(|k| UpdaterSpec::load(k, &models))
+                .map(|k| {
+                    UpdaterSpec::load(k, &models).map(|mut s| {
+                        s.visibility_gate = !no_gate;
+                        s
+                    })
+                })
                 .collect::<Result<Vec<_>>>()?;
             use rayon::prelude::*;
             let rows = specs

@@ -413,7 +413,8 @@ impl BeliefUpdater for EnsembleUpdater {
                 && t.hidden.is_none()
                 && !is_hidden_tracker(t.id)
                 && t.misses >= LOST_GATE_MISSES
-                && (hyps.iter().all(Option::is_none) || (gate && t.hits < CONFIRM_HITS))
+                && gate
+                && (hyps.iter().all(Option::is_none) || t.hits < CONFIRM_HITS)
         }
         for t in &self.trackers {
             // Hidden-entity trackers, and lost ones after LOST_GATE_MISSES misses (a real road
