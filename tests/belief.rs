@@ -331,3 +331,81 @@ fn pass_through_belief_is_the_observation() {
         assert_eq!(u.belief().cars().count(), o.scene.cars.len());
     }
 }
+
+/// QMDP over a belief: for one certain hypothesis per entity it is the scene decomposition of
+/// the observation; repeating hypotheses changes nothing; an extra uncertain car never raises it.
+#[test]
+fn ps_belief_reduces_to_ps_scene_for_certain_beliefs() {
+    use safeturn::belief::Track;
+    use safeturn::checker::{CheckerParams, Resolution, build_table};
+    let m = map();
+    let params = Params::default();
+    let checker = CheckerParams {
+        res: Resolution::COARSE,
+        ..CheckerParams::default()
+    };
+    let (table, _) = build_table(&m, &params, &checker, false).unwrap();
+    let eps = held_out(2, 11);
+    let mut checked = 0;
+    for ep in &eps {
+        for o in ep.observations.iter().step_by(7) {
+            let b = Belief::new(o.scene.clone());
+            let direct = table.ps_scene(&m, &o.scene);
+            assert_eq!(table.ps_belief(&m, &b), direct);
+            // Five copies of each hypothesis: the same average.
+            let five = |c: &Car| Track {
+                id: c.id,
+                presence: 1.0,
+                hyps: vec![Some(*c); 5],
+                observed: true,
+            };
+            let cars: Vec<_> = o.scene.cars.iter().map(five).collect();
+            let peds: Vec<_> = b.pedestrian_tracks().to_vec();
+            let b5 = Belief::from_tracks(
+                &m,
+                o.scene.step,
+                o.scene.ego,
+                o.scene.obstacles.clone(),
+                cars.clone(),
+                peds.clone(),
+                PRESENCE_THRESHOLD,
+            );
+            let p5 = table.ps_belief(&m, &b5);
+            for a in 0..4 {
+                assert!((p5[a] - direct[a]).abs() < 1e-12);
+            }
+            // One more car, present in 2 of 5 hypotheses at the ego's stop line.
+            let r = m.car_routes[0];
+            let (pos, heading) = m.routes[r].pose(m.routes[r].stop_line_s - 3.0);
+            let extra = Car {
+                id: 4_000_000_123,
+                pos,
+                heading,
+                speed: 5.0,
+                route: None,
+            };
+            let mut more = cars;
+            more.push(Track {
+                id: extra.id,
+                presence: 0.4,
+                hyps: vec![Some(extra), None, Some(extra), None, None],
+                observed: false,
+            });
+            let bm = Belief::from_tracks(
+                &m,
+                o.scene.step,
+                o.scene.ego,
+                o.scene.obstacles.clone(),
+                more,
+                peds,
+                PRESENCE_THRESHOLD,
+            );
+            let pm = table.ps_belief(&m, &bm);
+            for a in 0..4 {
+                assert!(pm[a] <= p5[a] + 1e-12);
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > 20);
+}
