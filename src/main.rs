@@ -937,6 +937,7 @@ fn bench_updater(
         let mut upd = spec.build(&SensorSpec::EVALUATION)?;
         let mut tracks = 0usize;
         let start = Instant::now();
+        let cpu0 = cpu_seconds();
         for (ep, stream) in obs.iter().enumerate() {
             upd.reset(ep as u64);
             for o in stream {
@@ -945,15 +946,27 @@ fn bench_updater(
             }
         }
         let wall = start.elapsed().as_secs_f64();
+        let cpu = cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
         let n = f64::from(steps) * f64::from(episodes);
         println!(
-            "  {:<10} {:>9.1} µs/step  ({:.1} tracks/step on average)",
+            "  {:<10} {:>9.1} µs/step wall, {} µs/step CPU  ({:.1} tracks/step on average)",
             k.name(),
             1e6 * wall / n,
+            cpu.map_or("?".to_string(), |c| format!("{:.1}", 1e6 * c / n)),
             tracks as f64 / n
         );
     }
     Ok(())
+}
+
+/// CPU time (user + system) of this process from /proc/self/stat, if available: the
+/// benchmark's cost without the time other processes take from a shared machine.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let after = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let (u, s): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    Some((u + s) / 100.0)
 }
 
 fn print_check_stats(s: &checker::SolveStats) {
