@@ -189,7 +189,12 @@ impl EnsembleModel {
         let mut bytes = Vec::new();
         std::fs::File::open(&path)
             .and_then(|mut f| f.read_to_end(&mut bytes))
-            .map_err(|e| Error::io(&path, e))?;
+            .map_err(|e| {
+                Error::Other(format!(
+                    "cannot read the belief ensemble {}: {e} (train one with safeturn train-belief, or pass --models DIR)",
+                    path.display()
+                ))
+            })?;
         if bytes.len() < 20 || &bytes[0..8] != MAGIC {
             return Err(bad("not a belief ensemble file".into()));
         }

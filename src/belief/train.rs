@@ -69,9 +69,14 @@ pub fn train(
     cfg: &TrainConfig,
     progress: &indicatif::ProgressBar,
 ) -> Result<(EnsembleModel, Vec<LossPoint>)> {
-    if cfg.members == 0 || cfg.trajectories == 0 || cfg.hidden == 0 || cfg.epochs == 0 {
+    if cfg.members == 0
+        || cfg.trajectories == 0
+        || cfg.hidden == 0
+        || cfg.dense == 0
+        || cfg.epochs == 0
+    {
         return Err(Error::InvalidArgument(
-            "--members, --trajectories, --hidden and --epochs must be at least 1".into(),
+            "--members, --trajectories, --hidden, --dense and --epochs must be at least 1".into(),
         ));
     }
     if cfg.batch == 0 || !(cfg.lr > 0.0 && cfg.lr.is_finite()) {
