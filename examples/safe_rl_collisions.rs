@@ -42,7 +42,8 @@ fn main() -> safeturn::Result<()> {
     let mut pol = DecomposedQ::safe(net, table.clone());
     let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
     let mut sensor = Sensor::new(sc.sensor)?;
-    let mut upd = safeturn::belief::UpdaterKind::Previous.build();
+    let mut upd = safeturn::belief::UpdaterSpec::from(safeturn::belief::UpdaterKind::Previous)
+        .build(&sc.sensor)?;
     let (mut collisions, mut printed) = (0, 0);
     for ep in 0..episodes {
         let seed = safeturn::seed::episode_seed(1, sc.name, ep);

@@ -19,6 +19,7 @@ pub mod params;
 pub mod policy;
 pub mod render;
 pub mod rl;
+pub mod rnn;
 pub mod scenario;
 pub mod scene;
 pub mod seed;

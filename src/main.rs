@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
 
-use safeturn::belief::UpdaterKind;
+use safeturn::belief::{UpdaterKind, UpdaterSpec};
 use safeturn::checker::{self, CheckerParams, PsTable, Resolution};
 use safeturn::error::{Error, Result};
 use safeturn::eval::{self, Controller, EvalRecord};
@@ -169,9 +169,13 @@ enum Command {
         /// Comma-separated list of policies.
         #[arg(long, default_value = "rule-based")]
         policy: String,
-        /// Belief updater the policy acts on: previous (the latest observation).
+        /// Belief updaters the policy acts on, comma-separated: previous (the latest
+        /// observation), ensemble (the RNN ensemble of --models), particle (particle filter).
         #[arg(long, default_value = "previous")]
         updater: String,
+        /// Directory of the trained belief ensemble (safeturn train-belief).
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
         #[arg(long, default_value_t = 1000)]
         episodes: u64,
         #[arg(long, default_value_t = 1)]
@@ -295,9 +299,12 @@ enum Command {
         scenario: String,
         #[arg(long, default_value = "rule-based")]
         policy: String,
-        /// Belief updater the policy acts on: previous (the latest observation).
+        /// Belief updater the policy acts on: previous, ensemble or particle.
         #[arg(long, default_value = "previous")]
         updater: String,
+        /// Directory of the trained belief ensemble (safeturn train-belief).
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Episode index within the run seed (the evaluator's episode numbering).
@@ -336,6 +343,9 @@ enum Command {
         policy: String,
         #[arg(long, default_value = "previous")]
         updater: String,
+        /// Directory of the trained belief ensemble (safeturn train-belief).
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Episode index within the run seed (the evaluator's episode numbering).
@@ -366,6 +376,96 @@ enum Command {
     },
     /// Print what the map derived from the network: routes, priorities, conflicts, crossings.
     Map {
+        #[command(flatten)]
+        map: MapArgs,
+    },
+    /// Train the belief ensemble (five LSTMs per entity kind, each on its own simulated
+    /// trajectories); writes the weights, their settings and the loss curve (CSV and SVG).
+    TrainBelief {
+        #[arg(long, default_value_t = 5)]
+        members: usize,
+        /// Trajectories per member (the paper: 3000).
+        #[arg(long, default_value_t = 300)]
+        trajectories: usize,
+        /// Validation trajectories (shared by the members).
+        #[arg(long, default_value_t = 60)]
+        validation: usize,
+        /// LSTM hidden units (the original: 128).
+        #[arg(long, default_value_t = 64)]
+        hidden: usize,
+        /// Units of the dense layer (the original: 64).
+        #[arg(long, default_value_t = 32)]
+        dense: usize,
+        #[arg(long, default_value_t = 10)]
+        epochs: usize,
+        /// Sequences per Adam step.
+        #[arg(long, default_value_t = 8)]
+        batch: usize,
+        #[arg(long, default_value_t = 2e-3)]
+        lr: f32,
+        /// Steps per trajectory (0.1 s each).
+        #[arg(long, default_value_t = 400)]
+        steps: u32,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Sensor of the data: evaluation, original, default or perfect.
+        #[arg(long, default_value = "evaluation")]
+        sensor: String,
+        /// Worker threads (default: all cores). Results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        #[arg(long, default_value_os_t = default_models())]
+        out: PathBuf,
+        #[command(flatten)]
+        map: MapArgs,
+    },
+    /// Tracking accuracy of belief updaters on held-out trajectories: position RMSE of visible
+    /// and occluded road users, presence Brier score and AUC.
+    TrackEval {
+        #[arg(long, default_value = "previous,ensemble,particle")]
+        updater: String,
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
+        #[arg(long, default_value_t = 200)]
+        trajectories: usize,
+        /// Seed of the held-out data (the training data use the model's seed).
+        #[arg(long, default_value_t = 1001)]
+        seed: u64,
+        #[arg(long, default_value = "evaluation")]
+        sensor: String,
+        #[arg(long, default_value_t = 400)]
+        steps: u32,
+        /// Switch off the ensemble's visibility gate and track confirmation (the original's
+        /// bookkeeping).
+        #[arg(long)]
+        no_gate: bool,
+        /// JSON output.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        map: MapArgs,
+    },
+    /// The paper's Fig. 4: an occluded car tracked by the belief updater over several frames
+    /// (predicted positions of the hypotheses and a presence gauge), as one SVG.
+    RenderBelief {
+        #[arg(long, default_value = "b")]
+        scenario: String,
+        #[arg(long, default_value = "ensemble")]
+        updater: String,
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
+        /// Ego policy: stay (wait at the stop line, as the paper's figure) or rule-based.
+        #[arg(long, default_value = "stay")]
+        ego: String,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 0)]
+        episode: u64,
+        /// Steps to draw, comma-separated.
+        #[arg(long, default_value = "0,10,20,30,40,50")]
+        frames: String,
+        #[arg(long, default_value = "docs/fig4_belief.svg")]
+        out: PathBuf,
         #[command(flatten)]
         map: MapArgs,
     },
@@ -468,6 +568,20 @@ enum BenchCommand {
         #[command(flatten)]
         map: MapArgs,
     },
+    /// Belief update cost per step with 10 cars and 1 pedestrian, for each updater.
+    Updater {
+        #[arg(long, default_value = "previous,ensemble,particle")]
+        updater: String,
+        #[arg(long, default_value_os_t = default_models())]
+        models: PathBuf,
+        /// Steps per episode of the benchmark.
+        #[arg(long, default_value_t = 200)]
+        steps: u32,
+        #[arg(long, default_value_t = 5)]
+        episodes: u32,
+        #[command(flatten)]
+        map: MapArgs,
+    },
     /// Sensor cost per call on a crowded scene (10 cars, 10 pedestrians, two buildings).
     Sensor {
         /// Number of sensor calls per configuration.
@@ -476,6 +590,10 @@ enum BenchCommand {
         #[command(flatten)]
         map: MapArgs,
     },
+}
+
+fn default_models() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/belief")
 }
 
 fn main() {
@@ -495,6 +613,7 @@ fn run(cli: Cli) -> Result<()> {
             policy,
             episodes,
             updater,
+            models,
             seed,
             threads,
             out,
@@ -511,7 +630,10 @@ fn run(cli: Cli) -> Result<()> {
             }
             let scenarios = Scenario::parse_list(&scenario)?;
             let policies = PolicyKind::parse_list(&policy)?;
-            let uk = UpdaterKind::parse(&updater)?;
+            let specs = UpdaterKind::parse_list(&updater)?
+                .into_iter()
+                .map(|k| UpdaterSpec::load(k, &models))
+                .collect::<Result<Vec<_>>>()?;
             if episodes == 0 {
                 return Err(Error::InvalidArgument(
                     "--episodes must be at least 1".into(),
@@ -526,15 +648,17 @@ fn run(cli: Cli) -> Result<()> {
             let mut records: Vec<EvalRecord> = Vec::new();
             for sc in &scenarios {
                 for &pk in &policies {
-                    let pb = eval::progress_bar(episodes);
-                    pb.set_prefix(format!("{} {}", sc.name, pk.name()));
-                    let (_, rec) = pool.install(|| {
-                        eval::evaluate(&map, &params, sc, pk, &ctx, uk, episodes, seed, &pb)
-                    })?;
-                    pb.finish_and_clear();
-                    records.push(rec);
-                    if let Some(path) = &out {
-                        eval::write_json_atomic(path, &records)?;
+                    for spec in &specs {
+                        let pb = eval::progress_bar(episodes);
+                        pb.set_prefix(format!("{} {} {}", sc.name, pk.name(), spec.name()));
+                        let (_, rec) = pool.install(|| {
+                            eval::evaluate(&map, &params, sc, pk, &ctx, spec, episodes, seed, &pb)
+                        })?;
+                        pb.finish_and_clear();
+                        records.push(rec);
+                        if let Some(path) = &out {
+                            eval::write_json_atomic(path, &records)?;
+                        }
                     }
                 }
             }
@@ -549,6 +673,7 @@ fn run(cli: Cli) -> Result<()> {
             scenario,
             policy,
             updater,
+            models,
             seed,
             episode,
             trace,
@@ -564,6 +689,7 @@ fn run(cli: Cli) -> Result<()> {
             let sc = Scenario::get(&scenario)?;
             let pk = PolicyKind::parse(&policy)?;
             let uk = UpdaterKind::parse(&updater)?;
+            let spec = UpdaterSpec::load(uk, &models)?;
             let map = Arc::new(map.load(&params)?);
             let ctx = table.context(&map, &params, &[pk])?;
             let mut w: Box<dyn World> = match kind {
@@ -582,7 +708,7 @@ fn run(cli: Cli) -> Result<()> {
                 )?),
             };
             let mut sensor = Sensor::new(sc.sensor)?;
-            let mut upd = uk.build();
+            let mut upd = spec.build(&sc.sensor)?;
             let mut pol = pk.build(&ctx)?;
             let ep_seed = safeturn::seed::episode_seed(seed, sc.name, episode);
             let mut writer = match &trace {
@@ -745,6 +871,7 @@ fn run(cli: Cli) -> Result<()> {
             scenario,
             policy,
             updater,
+            models,
             seed,
             episode,
             step,
@@ -756,6 +883,7 @@ fn run(cli: Cli) -> Result<()> {
             let sc = Scenario::get(&scenario)?;
             let pk = PolicyKind::parse(&policy)?;
             let uk = UpdaterKind::parse(&updater)?;
+            let spec = UpdaterSpec::load(uk, &models)?;
             let map = Arc::new(map.load(&params)?);
             let ctx = table.context(&map, &params, &[pk])?;
             let frame = safeturn::render::capture(
@@ -764,7 +892,7 @@ fn run(cli: Cli) -> Result<()> {
                 &sc,
                 pk,
                 &ctx,
-                uk,
+                &spec,
                 safeturn::seed::episode_seed(seed, sc.name, episode),
                 step,
             )?;
@@ -834,6 +962,201 @@ fn run(cli: Cli) -> Result<()> {
             let sc = Scenario::get(&scenario)?;
             let map = Arc::new(map.load(&params)?);
             bench_mirror(&map, &params, &sc, episodes)
+        }
+        Command::TrainBelief {
+            members,
+            trajectories,
+            validation,
+            hidden,
+            dense,
+            epochs,
+            batch,
+            lr,
+            steps,
+            seed,
+            sensor,
+            threads,
+            out,
+            map,
+        } => {
+            use safeturn::belief::{dataset, ensemble::EnsembleModel, train};
+            let spec = dataset::parse_sensor(&sensor)?;
+            let map = Arc::new(map.load(&params)?);
+            let cfg = train::TrainConfig {
+                members,
+                trajectories,
+                validation,
+                hidden,
+                dense,
+                epochs,
+                batch,
+                lr,
+                seed,
+                data: dataset::DataConfig {
+                    trajectories,
+                    steps,
+                    seed,
+                    birth: 0.05,
+                    sensor: spec,
+                },
+                sensor_name: sensor.clone(),
+            };
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()
+                .map_err(|e| Error::Other(format!("thread pool: {e}")))?;
+            let pb = indicatif::ProgressBar::new(1);
+            pb.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{msg:>10} [{elapsed_precise}] {wide_bar} {pos}/{len} sequences ({per_sec}, eta {eta})",
+                )
+                .expect("template"),
+            );
+            let (mut model, curve) = pool.install(|| train::train(&map, &params, &cfg, &pb))?;
+            pb.finish_and_clear();
+            let path = model.save(&out)?;
+            let write = |name: &str, text: String| -> Result<()> {
+                let p = out.join(name);
+                std::fs::write(&p, text).map_err(|e| Error::Write { path: p, source: e })
+            };
+            write("loss_curve.csv", train::curve_csv(&curve))?;
+            write("loss_curve.svg", train::curve_svg(&curve))?;
+            let loaded = EnsembleModel::load(&out)?;
+            if !loaded.same_weights(&model) || loaded.meta != model.meta {
+                return Err(Error::Other(format!(
+                    "{}: the reloaded model differs from the trained one",
+                    path.display()
+                )));
+            }
+            println!(
+                "wrote {} ({} + {} networks, {} parameters each, checksum {}), reload bit-identical; {:.0} s",
+                path.display(),
+                model.car.len(),
+                model.ped.len(),
+                model.meta.shape.len(),
+                model.meta.checksum,
+                model.meta.train_seconds
+            );
+            for p in curve.iter().filter(|p| p.epoch == epochs) {
+                println!(
+                    "  {:<10} member {}: train loss {:.4}, validation loss {:.4}",
+                    p.kind, p.member, p.train_loss, p.val_loss
+                );
+            }
+            Ok(())
+        }
+        Command::TrackEval {
+            updater,
+            models,
+            trajectories,
+            seed,
+            sensor,
+            steps,
+            no_gate,
+            out,
+            map,
+        } => {
+            use safeturn::belief::{dataset, tracking};
+            let spec = dataset::parse_sensor(&sensor)?;
+            let map = Arc::new(map.load(&params)?);
+            let kinds = UpdaterKind::parse_list(&updater)?;
+            let cfg = dataset::DataConfig {
+                trajectories,
+                steps,
+                seed,
+                birth: 0.05,
+                sensor: spec,
+            };
+            let episodes = dataset::simulate_many(&map, &params, &cfg, 0..trajectories as u64)?;
+            let specs = kinds
+                .into_iter()
+                .map(|k| {
+                    UpdaterSpec::load(k, &models).map(|mut s| {
+                        s.visibility_gate = !no_gate;
+                        s
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            use rayon::prelude::*;
+            let rows = specs
+                .par_iter()
+                .map(|s| tracking::evaluate(&map, &episodes, s, &spec, seed))
+                .collect::<Result<Vec<_>>>()?;
+            println!(
+                "{} held-out trajectories (seed {seed}, sensor {sensor}), {} steps",
+                trajectories,
+                rows.first().map_or(0, |r| r.steps)
+            );
+            print!("{}", tracking::table(&rows));
+            if let Some(p) = &out {
+                eval::write_json_atomic(p, &rows)?;
+                println!("wrote {}", p.display());
+            }
+            Ok(())
+        }
+        Command::RenderBelief {
+            scenario,
+            updater,
+            models,
+            ego,
+            seed,
+            episode,
+            frames,
+            out,
+            map,
+        } => {
+            let sc = Scenario::get(&scenario)?;
+            let uk = UpdaterKind::parse(&updater)?;
+            let spec = UpdaterSpec::load(uk, &models)?;
+            let stay = match ego.as_str() {
+                "stay" => true,
+                "rule-based" => false,
+                _ => {
+                    return Err(Error::InvalidArgument(format!(
+                        "unknown --ego '{ego}'; valid: stay, rule-based"
+                    )));
+                }
+            };
+            let frames: Vec<u32> = frames
+                .split(',')
+                .map(|f| {
+                    f.trim().parse::<u32>().map_err(|_| {
+                        Error::InvalidArgument(format!("--frames: '{f}' is not a step number"))
+                    })
+                })
+                .collect::<Result<_>>()?;
+            let map = Arc::new(map.load(&params)?);
+            let ep_seed = safeturn::seed::episode_seed(seed, sc.name, episode);
+            let snaps = safeturn::render::capture_belief(
+                &map, &params, &sc, &spec, ep_seed, stay, &frames,
+            )?;
+            let title = format!(
+                "scenario {} · seed {seed} · episode {episode} · {} updater · ego {}",
+                sc.name,
+                spec.name(),
+                ego
+            );
+            let svg = safeturn::render::belief_svg(&map, &snaps, &title);
+            std::fs::write(&out, svg).map_err(|e| Error::Write {
+                path: out.clone(),
+                source: e,
+            })?;
+            println!("wrote {} ({} frames)", out.display(), snaps.len());
+            Ok(())
+        }
+        Command::Bench {
+            what:
+                BenchCommand::Updater {
+                    updater,
+                    models,
+                    steps,
+                    episodes,
+                    map,
+                },
+        } => {
+            let map = Arc::new(map.load(&params)?);
+            let kinds = UpdaterKind::parse_list(&updater)?;
+            bench_updater(&map, &params, &kinds, &models, steps, episodes)
         }
         Command::Bench {
             what:
@@ -1000,7 +1323,7 @@ fn bench_sumo(
     w.log_disagreements = false;
     let mut pol = PolicyKind::RuleBased.build(&PolicyContext::default())?;
     let mut sensor = Sensor::new(sc.sensor)?;
-    let mut upd = UpdaterKind::Previous.build();
+    let mut upd = safeturn::belief::UpdaterSpec::from(UpdaterKind::Previous).build(&sc.sensor)?;
     let mut policy_time = std::time::Duration::ZERO;
     let mut loop_time = std::time::Duration::ZERO;
     let mut entity_steps = 0u64;
@@ -1105,7 +1428,9 @@ fn bench_mirror(map: &Arc<Map>, params: &Params, sc: &Scenario, episodes: u64) -
                         (
                             MirrorWorld::new(map.clone(), *params, sc.clone()),
                             sensor.clone(),
-                            UpdaterKind::Previous.build(),
+                            safeturn::belief::UpdaterSpec::from(UpdaterKind::Previous)
+                                .build(&sc.sensor)
+                                .expect("pass-through"),
                             safeturn::policy::RuleBased,
                         )
                     },
@@ -1266,6 +1591,93 @@ fn run_validation(
         println!(
             "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4} {:>12.4}",
             r.lo, r.hi, r.states, r.predicted_mean, r.empirical, r.empirical_se, r.collision_rate
+        );
+    }
+    Ok(())
+}
+
+/// Update cost per step on a scene of 10 cars and 1 pedestrian driving through the junction
+/// (both buildings), observed by the evaluation sensor, one thread.
+fn bench_updater(
+    map: &Arc<Map>,
+    params: &Params,
+    kinds: &[UpdaterKind],
+    models: &std::path::Path,
+    steps: u32,
+    episodes: u32,
+) -> Result<()> {
+    use safeturn::scenario::SensorSpec;
+    if steps == 0 || episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--steps and --episodes must be at least 1".into(),
+        ));
+    }
+    let mut base = bench_scene(map)?;
+    base.pedestrians.truncate(1);
+    let mut sensor = Sensor::new(SensorSpec::EVALUATION)?;
+    // The observation stream: cars advance along their routes at their speed (wrapping back to
+    // the window entry), the pedestrian walks its crossing.
+    let mut obs = Vec::new();
+    for ep in 0..episodes {
+        sensor.reset(u64::from(ep));
+        let mut scene = base.clone();
+        let mut stream = Vec::new();
+        for t in 0..steps {
+            scene.step = t;
+            stream.push(sensor.observe(map, &scene));
+            for c in &mut scene.cars {
+                let (r, s) = c.route.expect("bench cars have routes");
+                let route = &map.routes[r];
+                let mut s = s + c.speed * params.dt;
+                if s > route.window_exit_s {
+                    s = route.window_entry_s;
+                }
+                let (p, h) = route.pose(s);
+                c.pos = p;
+                c.heading = h;
+                c.route = Some((r, s));
+            }
+            for p in &mut scene.pedestrians {
+                if let Some(on) = p.on.as_mut() {
+                    let len = map.crossings[on.crossing].path.length();
+                    on.s = (on.s + on.dir * p.speed * params.dt).rem_euclid(len);
+                    let (pos, _) = map.crossings[on.crossing].path.to_world(on.s, on.t);
+                    p.pos = pos;
+                }
+            }
+        }
+        obs.push(stream);
+    }
+    println!(
+        "belief update cost per step, {} cars + {} pedestrian, {} buildings, evaluation sensor, {} episodes x {} steps, 1 thread",
+        base.cars.len(),
+        base.pedestrians.len(),
+        base.obstacles.len(),
+        episodes,
+        steps
+    );
+    for &k in kinds {
+        let spec = UpdaterSpec::load(k, models)?;
+        let mut upd = spec.build(&SensorSpec::EVALUATION)?;
+        let mut tracks = 0usize;
+        let start = Instant::now();
+        let cpu0 = cpu_seconds();
+        for (ep, stream) in obs.iter().enumerate() {
+            upd.reset(ep as u64);
+            for o in stream {
+                upd.update(map, std::hint::black_box(o));
+                tracks += upd.belief().car_tracks().len() + upd.belief().pedestrian_tracks().len();
+            }
+        }
+        let wall = start.elapsed().as_secs_f64();
+        let cpu = cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
+        let n = f64::from(steps) * f64::from(episodes);
+        println!(
+            "  {:<10} {:>9.1} µs/step wall, {} µs/step CPU  ({:.1} tracks/step on average)",
+            k.name(),
+            1e6 * wall / n,
+            cpu.map_or("?".to_string(), |c| format!("{:.1}", 1e6 * c / n)),
+            tracks as f64 / n
         );
     }
     Ok(())
@@ -1513,6 +1925,16 @@ fn bench_network(calls: u64) {
     println!(
         "Q-network 12-32-32-32-32-4 (hand-written, f32): forward batch 1 {fwd:.2} µs; double-DQN train step, batch 32 {step:.1} µs"
     );
+}
+
+/// CPU time (user + system) of this process from /proc/self/stat, if available: the
+/// benchmark's cost without the time other processes take from a shared machine.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let after = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let (u, s): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    Some((u + s) / 100.0)
 }
 
 fn print_check_stats(s: &checker::SolveStats) {

@@ -302,7 +302,9 @@ fn sampled_beliefs(episodes: u64) -> Vec<Scene> {
     let sc = Scenario::get("e").unwrap();
     let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
     let mut sensor = Sensor::new(sc.sensor).unwrap();
-    let mut upd = safeturn::belief::UpdaterKind::Previous.build();
+    let mut upd = safeturn::belief::UpdaterSpec::from(safeturn::belief::UpdaterKind::Previous)
+        .build(&sc.sensor)
+        .unwrap();
     let mut pol = RuleBased;
     let mut out = Vec::new();
     for ep in 0..episodes {

@@ -166,7 +166,9 @@ fn trajectory(w: &mut SumoWorld, seed: u64) -> Vec<(u32, u32, [f64; 4])> {
         .build(&PolicyContext::default())
         .unwrap();
     let mut sensor = Sensor::new(w.scenario().sensor).unwrap();
-    let mut upd = UpdaterKind::Previous.build();
+    let mut upd = safeturn::belief::UpdaterSpec::from(UpdaterKind::Previous)
+        .build(&w.scenario().sensor)
+        .unwrap();
     let ctl = Controller {
         sensor: &mut sensor,
         updater: upd.as_mut(),

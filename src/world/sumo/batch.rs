@@ -216,6 +216,7 @@ fn run_task(
     }
     let ctx = &contexts.iter().find(|(p, _)| *p == policy).unwrap().1;
     let mut sensor = Sensor::new(scenario.sensor)?;
+    let sensor_spec = scenario.sensor;
     let w = match world {
         Some(w) => {
             w.set_scenario(scenario);
@@ -230,7 +231,9 @@ fn run_task(
     };
     w.log_disagreements = false;
     let before = w.stats().collision_disagreements;
-    let mut upd = updater.build();
+    // The ensemble loads its committed weights (models/belief); other updaters need nothing.
+    let models = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/belief");
+    let mut upd = crate::belief::UpdaterSpec::load(updater, &models)?.build(&sensor_spec)?;
     let mut pol = policy.build(ctx)?;
     let ctl = Controller {
         sensor: &mut sensor,
