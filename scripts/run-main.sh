@@ -1,11 +1,8 @@
 #!/usr/bin/env bash
-# Sets up and runs the main job: the rule-based baseline on scenarios a–e of the paper,
-# 10,000 episodes each, on the mirror simulator; writes results/eval.json and prints the table.
-# Usage: scripts/run-main.sh [extra safeturn eval args]
+# Sets up and runs the main job: SUMO scenario e (flows of cars and pedestrians, a random
+# building, noisy sensing) headless, with the best controller available (safe-rl), 1,000
+# episodes on 2 worker processes; prints the result table and writes results/sumo_eval.json.
+# The mirror's evaluation of every policy on a–e: scripts/run-mirror.sh.
+# Usage: scripts/run-main.sh [extra safeturn eval args]  (SCENARIO, POLICY, EPISODES, WORKERS override)
 set -euo pipefail
-ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-cd "$ROOT"
-cargo build --release --locked
-mkdir -p results
-exec target/release/safeturn eval --world mirror --scenario all --policy rule-based \
-  --episodes 10000 --seed 1 --out results/eval.json "$@"
+exec "$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/run-sumo.sh" "$@"

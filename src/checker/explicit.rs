@@ -91,6 +91,8 @@ impl ExplicitMdp {
         for (s, acts) in self.choices.iter().enumerate() {
             for (a, succ) in acts.iter().enumerate() {
                 for &(t, p) in succ {
+                    // Sums of weights can exceed 1 by an ulp; Storm rejects that.
+                    let p = p.min(1.0);
                     writeln!(f, "{s} {a} {t} {p:.17e}").map_err(|e| werr(&tra, e))?;
                 }
             }
