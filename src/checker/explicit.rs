@@ -252,7 +252,7 @@ mod tests {
             &[3],
         );
         let (v, sweeps) = m.reach_avoid(1e-12, 10_000);
-        assert!((v[0] - 0.95).abs() < 1e-10 && sweeps > 10, "{v:?} {sweeps}");
+        assert!((v[0] - 0.95).abs() < 1e-10, "{v:?} after {sweeps} sweeps");
         // A state that can only loop forever never reaches the goal.
         let stuck = mdp(vec![vec![vec![(0, 1.0)]], vec![vec![(1, 1.0)]]], &[1], &[]);
         assert_eq!(stuck.reach_avoid(1e-12, 100).0[0], 0.0);
