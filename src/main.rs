@@ -174,7 +174,7 @@ enum Command {
         #[arg(long, default_value = "previous")]
         updater: String,
         /// Directory of the trained belief ensemble (safeturn train-belief).
-        #[arg(long, default_value_os_t = default_models())]
+        #[arg(id = "belief_models", long = "belief-models", default_value_os_t = default_models())]
         models: PathBuf,
         #[arg(long, default_value_t = 1000)]
         episodes: u64,
@@ -303,7 +303,7 @@ enum Command {
         #[arg(long, default_value = "previous")]
         updater: String,
         /// Directory of the trained belief ensemble (safeturn train-belief).
-        #[arg(long, default_value_os_t = default_models())]
+        #[arg(id = "belief_models", long = "belief-models", default_value_os_t = default_models())]
         models: PathBuf,
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -344,7 +344,7 @@ enum Command {
         #[arg(long, default_value = "previous")]
         updater: String,
         /// Directory of the trained belief ensemble (safeturn train-belief).
-        #[arg(long, default_value_os_t = default_models())]
+        #[arg(id = "belief_models", long = "belief-models", default_value_os_t = default_models())]
         models: PathBuf,
         #[arg(long, default_value_t = 1)]
         seed: u64,
