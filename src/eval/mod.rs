@@ -207,7 +207,7 @@ pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<()> {
 pub fn format_table(records: &[EvalRecord]) -> String {
     let mut out = String::new();
     out.push_str(&format!(
-        "{:<4} {:<12} {:<9} {:<7} {:>8} {:>16} {:>8} {:>18} {:>10} {:>9} {:>8}\n",
+        "{:<4} {:<15} {:<9} {:<7} {:>8} {:>16} {:>8} {:>18} {:>10} {:>9} {:>8}\n",
         "scn",
         "policy",
         "updater",
@@ -222,7 +222,7 @@ pub fn format_table(records: &[EvalRecord]) -> String {
     ));
     for r in records {
         out.push_str(&format!(
-            "{:<4} {:<12} {:<9} {:<7} {:>8} {:>9.1} ± {:<4.1} {:>8.2} {:>10.3} ± {:<5.3} {:>10.3} {:>9.2} {:>8.1}\n",
+            "{:<4} {:<15} {:<9} {:<7} {:>8} {:>9.1} ± {:<4.1} {:>8.2} {:>10.3} ± {:<5.3} {:>10.3} {:>9.2} {:>8.1}\n",
             r.scenario,
             r.policy,
             r.updater,
