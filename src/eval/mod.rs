@@ -48,6 +48,41 @@ pub struct EvalRecord {
     pub wall_s: f64,
 }
 
+impl EvalRecord {
+    /// The record of one (scenario, policy, updater) batch from its summary; shared by the
+    /// mirror's evaluator and the SUMO batch runner.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        scenario: &str,
+        policy: &str,
+        updater: &str,
+        world: &str,
+        episodes: u64,
+        seed: u64,
+        s: &Summary,
+        wall_s: f64,
+    ) -> Self {
+        EvalRecord {
+            scenario: scenario.to_string(),
+            policy: policy.to_string(),
+            updater: updater.to_string(),
+            world: world.to_string(),
+            episodes,
+            seed,
+            steps_mean: s.steps_mean,
+            steps_se: s.steps_se,
+            collision_rate: s.collision_rate,
+            collision_se: s.collision_se,
+            collision_upper95: s.collision_upper95,
+            timeout_rate: s.timeout_rate,
+            goal_rate: s.goal_rate,
+            steps_all_mean: s.steps_all_mean,
+            steps_all_se: s.steps_all_se,
+            wall_s,
+        }
+    }
+}
+
 fn default_updater() -> String {
     UpdaterKind::Previous.name().to_string()
 }
@@ -153,24 +188,16 @@ pub fn evaluate(
         )
         .collect::<Result<_>>()?;
     let s = summarize(&results);
-    let record = EvalRecord {
-        scenario: scenario.name.to_string(),
-        policy: policy.name().to_string(),
-        updater: updater.name().to_string(),
-        world: WorldKind::Mirror.name().to_string(),
+    let record = EvalRecord::new(
+        scenario.name,
+        policy.name(),
+        updater.name(),
+        WorldKind::Mirror.name(),
         episodes,
         seed,
-        steps_mean: s.steps_mean,
-        steps_se: s.steps_se,
-        collision_rate: s.collision_rate,
-        collision_se: s.collision_se,
-        collision_upper95: s.collision_upper95,
-        timeout_rate: s.timeout_rate,
-        goal_rate: s.goal_rate,
-        steps_all_mean: s.steps_all_mean,
-        steps_all_se: s.steps_all_se,
-        wall_s: start.elapsed().as_secs_f64(),
-    };
+        &s,
+        start.elapsed().as_secs_f64(),
+    );
     Ok((results, record))
 }
 

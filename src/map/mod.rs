@@ -10,7 +10,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
-use crate::geometry::{OrientedBox, Polyline, Vec2, point_in_polygon, v2, wrap_angle};
+use crate::geometry::{OrientedBox, Polyline, Vec2, v2, wrap_angle};
 
 pub type LaneId = usize;
 pub type RouteId = usize;
@@ -850,10 +850,6 @@ impl Map {
 
     pub fn ego(&self) -> &Route {
         &self.routes[self.ego_route]
-    }
-
-    pub fn in_junction(&self, p: Vec2) -> bool {
-        point_in_polygon(p, &self.junction.shape)
     }
 
     pub fn in_window(&self, p: Vec2) -> bool {

@@ -624,24 +624,16 @@ pub fn summarize_records(
         .collect();
     let s = summarize(&results);
     SumoEvalRecord {
-        record: EvalRecord {
-            scenario: scenario.name.to_string(),
-            policy: policy.name().to_string(),
-            updater: updater.name().to_string(),
-            world: "sumo".into(),
+        record: EvalRecord::new(
+            scenario.name,
+            policy.name(),
+            updater.name(),
+            "sumo",
             episodes,
             seed,
-            steps_mean: s.steps_mean,
-            steps_se: s.steps_se,
-            collision_rate: s.collision_rate,
-            collision_se: s.collision_se,
-            collision_upper95: s.collision_upper95,
-            timeout_rate: s.timeout_rate,
-            goal_rate: s.goal_rate,
-            steps_all_mean: s.steps_all_mean,
-            steps_all_se: s.steps_all_se,
-            wall_s: start.elapsed().as_secs_f64(),
-        },
+            &s,
+            start.elapsed().as_secs_f64(),
+        ),
         failed: records
             .iter()
             .filter(|r| r.outcome == BatchOutcome::Failed)
