@@ -44,6 +44,7 @@ fn main() -> safeturn::Result<()> {
             table: Some(Arc::new(table)),
             safe_rl: Some(net.clone()),
             rl: None,
+            qmdp: Default::default(),
         };
         let mut recs = Vec::new();
         for name in ["c", "d", "e"] {

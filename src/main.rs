@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
 
-use safeturn::belief::{UpdaterKind, UpdaterSpec};
+use safeturn::belief::{Qmdp, UpdaterKind, UpdaterSpec};
 use safeturn::checker::{self, CheckerParams, PsTable, Resolution};
 use safeturn::error::{Error, Result};
 use safeturn::eval::{self, Controller, EvalRecord};
@@ -64,6 +64,11 @@ struct TableArgs {
     /// Directory of the trained Q-networks (safe-rl.json, rl.json).
     #[arg(long, default_value_os_t = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models"))]
     models: PathBuf,
+    /// How safe-rule-based, safe-rl and rl weigh the belief's hypotheses (QMDP): presence
+    /// (every track, weighted by its presence) or threshold (the original: tracks above the
+    /// presence threshold, uniform weights).
+    #[arg(long, default_value = "presence")]
+    qmdp: String,
 }
 
 impl TableArgs {
@@ -76,6 +81,8 @@ impl TableArgs {
             self.tables.display().to_string(),
             "--models".into(),
             self.models.display().to_string(),
+            "--qmdp".into(),
+            self.qmdp.clone(),
         ];
         if let Some(p) = self.car_birth {
             a.extend(["--car-birth".into(), p.to_string()]);
@@ -124,7 +131,10 @@ impl TableArgs {
         params: &Params,
         policies: &[PolicyKind],
     ) -> Result<PolicyContext> {
-        let mut ctx = PolicyContext::default();
+        let mut ctx = PolicyContext {
+            qmdp: Qmdp::parse(&self.qmdp)?,
+            ..PolicyContext::default()
+        };
         for p in policies {
             let Some(name) = p.model_name() else { continue };
             let net = Arc::new(QNet::load(
@@ -183,7 +193,8 @@ enum Command {
         /// Mirror: worker threads (default: all cores). Results do not depend on it.
         #[arg(long)]
         threads: Option<usize>,
-        /// JSON output: one record per (scenario, policy), rewritten after each pair.
+        /// JSON output: one record per (scenario, policy, updater), rewritten after each; every
+        /// episode's outcome goes to FILE.episodes.jsonl beside it.
         #[arg(long)]
         out: Option<PathBuf>,
         /// SUMO: worker processes, each owning one libsumo. Results do not depend on it.
@@ -646,15 +657,25 @@ fn run(cli: Cli) -> Result<()> {
                 .build()
                 .map_err(|e| Error::Other(format!("thread pool: {e}")))?;
             let mut records: Vec<EvalRecord> = Vec::new();
+            let episodes_file = out.as_deref().map(batch::episodes_path);
+            let mut episode_lines: Vec<batch::EpisodeRecord> = Vec::new();
             for sc in &scenarios {
                 for &pk in &policies {
                     for spec in &specs {
                         let pb = eval::progress_bar(episodes);
                         pb.set_prefix(format!("{} {} {}", sc.name, pk.name(), spec.name()));
-                        let (_, rec) = pool.install(|| {
+                        let (results, rec) = pool.install(|| {
                             eval::evaluate(&map, &params, sc, pk, &ctx, spec, episodes, seed, &pb)
                         })?;
                         pb.finish_and_clear();
+                        if let Some(path) = &episodes_file {
+                            episode_lines.extend(
+                                results
+                                    .iter()
+                                    .map(|r| batch::EpisodeRecord::mirror(&rec, r)),
+                            );
+                            eval::write_jsonl_atomic(path, &episode_lines)?;
+                        }
                         records.push(rec);
                         if let Some(path) = &out {
                             eval::write_json_atomic(path, &records)?;
@@ -665,6 +686,9 @@ fn run(cli: Cli) -> Result<()> {
             print!("{}", eval::format_table(&records));
             if let Some(path) = &out {
                 println!("wrote {}", path.display());
+            }
+            if let Some(path) = &episodes_file {
+                println!("episodes: {}", path.display());
             }
             Ok(())
         }

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use safeturn::belief::dataset::{self, DataConfig, Episode};
 use safeturn::belief::ensemble::EnsembleModel;
 use safeturn::belief::train::{TrainConfig, train};
-use safeturn::belief::{Belief, BeliefUpdater, PRESENCE_THRESHOLD, UpdaterKind, UpdaterSpec};
+use safeturn::belief::{Belief, BeliefUpdater, PRESENCE_THRESHOLD, Qmdp, UpdaterKind, UpdaterSpec};
 use safeturn::map::Map;
 use safeturn::params::Params;
 use safeturn::scenario::SensorSpec;
@@ -351,7 +351,8 @@ fn ps_belief_reduces_to_ps_scene_for_certain_beliefs() {
         for o in ep.observations.iter().step_by(7) {
             let b = Belief::new(o.scene.clone());
             let direct = table.ps_scene(&m, &o.scene);
-            assert_eq!(table.ps_belief(&m, &b), direct);
+            assert_eq!(table.ps_belief(&m, &b, Qmdp::Threshold), direct);
+            assert_eq!(table.ps_belief(&m, &b, Qmdp::Presence), direct);
             // Five copies of each hypothesis: the same average.
             let five = |c: &Car| Track {
                 id: c.id,
@@ -370,7 +371,7 @@ fn ps_belief_reduces_to_ps_scene_for_certain_beliefs() {
                 peds.clone(),
                 PRESENCE_THRESHOLD,
             );
-            let p5 = table.ps_belief(&m, &b5);
+            let p5 = table.ps_belief(&m, &b5, Qmdp::Threshold);
             for a in 0..4 {
                 assert!((p5[a] - direct[a]).abs() < 1e-12);
             }
@@ -400,7 +401,7 @@ fn ps_belief_reduces_to_ps_scene_for_certain_beliefs() {
                 peds,
                 PRESENCE_THRESHOLD,
             );
-            let pm = table.ps_belief(&m, &bm);
+            let pm = table.ps_belief(&m, &bm, Qmdp::Threshold);
             for a in 0..4 {
                 assert!(pm[a] <= p5[a] + 1e-12);
             }
@@ -408,4 +409,68 @@ fn ps_belief_reduces_to_ps_scene_for_certain_beliefs() {
         }
     }
     assert!(checked > 20);
+}
+
+/// Presence-weighted QMDP: a track below the presence threshold still counts, with its
+/// presence as weight; the original's thresholded QMDP ignores it.
+#[test]
+fn presence_weighted_qmdp_counts_uncertain_tracks() {
+    use safeturn::belief::Track;
+    use safeturn::checker::{CheckerParams, Resolution, build_table};
+    let m = map();
+    let params = Params::default();
+    let checker = CheckerParams {
+        res: Resolution::COARSE,
+        ..CheckerParams::default()
+    };
+    let (table, _) = build_table(&m, &params, &checker, false).unwrap();
+    // The ego at its start, moving; a car on a priority route short of the junction.
+    let route = &m.routes[m.ego_route];
+    let (pos, heading) = route.pose(route.stop_line_s - 6.0);
+    let ego = safeturn::scene::EgoState {
+        s: route.stop_line_s - 6.0,
+        speed: 4.0,
+        pos,
+        heading,
+    };
+    let mut found = false;
+    for &r in &m.car_routes {
+        let (cpos, ch) = m.routes[r].pose(m.routes[r].stop_line_s - 8.0);
+        let car = Car {
+            id: 7,
+            pos: cpos,
+            heading: ch,
+            speed: 8.0,
+            route: None,
+        };
+        let belief = |presence: f64| {
+            Belief::from_tracks(
+                &m,
+                0,
+                ego,
+                vec![],
+                vec![Track {
+                    id: 7,
+                    presence,
+                    hyps: vec![Some(car); 5],
+                    observed: false,
+                }],
+                vec![],
+                PRESENCE_THRESHOLD,
+            )
+        };
+        let empty = belief(0.0);
+        let absent = table.ps_belief(&m, &empty, Qmdp::Presence);
+        let present = table.ps_belief(&m, &belief(1.0), Qmdp::Presence);
+        let faint = belief(0.2);
+        assert!(faint.most_likely().cars.is_empty(), "below the threshold");
+        let ps = table.ps_belief(&m, &faint, Qmdp::Presence);
+        assert_eq!(table.ps_belief(&m, &faint, Qmdp::Threshold), absent);
+        for a in 0..4 {
+            let expected = absent[a].min(0.2 * present[a] + 0.8 * absent[a]);
+            assert!((ps[a] - expected).abs() < 1e-12, "{ps:?} vs {expected}");
+        }
+        found |= (0..4).any(|a| present[a] < absent[a] - 0.01 && ps[a] < absent[a]);
+    }
+    assert!(found, "no car route made the faint car matter");
 }

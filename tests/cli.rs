@@ -52,6 +52,24 @@ fn eval_writes_the_json_contract() {
         !out.with_extension("json.tmp").exists(),
         "no temporary file left behind"
     );
+    // Every episode's outcome, in episode order per (scenario, policy, updater).
+    let lines = std::fs::read_to_string(dir.path().join("sub/eval.episodes.jsonl")).unwrap();
+    let eps: Vec<serde_json::Value> = lines
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(eps.len(), 100);
+    for (rec, chunk) in recs.iter().zip(eps.chunks(50)) {
+        let collisions = chunk.iter().filter(|e| e["outcome"] == "collision").count();
+        let rate = rec["collision_rate"].as_f64().unwrap();
+        assert!((collisions as f64 / 50.0 - rate).abs() < 1e-12);
+        for (i, e) in chunk.iter().enumerate() {
+            assert_eq!(e["scenario"], rec["scenario"]);
+            assert_eq!(e["episode"], i as u64);
+            assert_eq!(e["world"], "mirror");
+            assert!(e["steps"].as_u64().unwrap() > 0);
+        }
+    }
 }
 
 #[test]
@@ -115,6 +133,10 @@ fn bad_input_gets_a_clear_error() {
         (
             &["eval", "--episodes", "0"],
             &["--episodes must be at least 1"],
+        ),
+        (
+            &["eval", "--qmdp", "mean"],
+            &["unknown QMDP weighting \"mean\"", "presence, threshold"],
         ),
         (
             &["run", "--net", "/nonexistent/x.net.xml"],

@@ -427,6 +427,7 @@ fn learned_policies_parse_and_need_their_artefacts() {
         table: Some(table()),
         safe_rl: Some(Arc::new(random_net(1))),
         rl: Some(Arc::new(random_net(2))),
+        qmdp: Default::default(),
     };
     let mut p: Box<dyn Policy> = PolicyKind::SafeRl.build(&ctx).unwrap();
     assert_eq!(p.name(), "safe-rl");
@@ -447,4 +448,59 @@ fn committed_models_load() {
         let net = QNet::load(&p, &actions).unwrap();
         assert_eq!(net.masked, masked, "{name}");
     }
+}
+
+/// QMDP for the learned policies: with two hypotheses of one car, the fused Q and P_S are the
+/// min of the car-absent value and the average over the hypotheses (paper eq. 4); a certain
+/// belief gives the scene decomposition.
+#[test]
+fn decide_belief_averages_q_and_ps_over_hypotheses() {
+    use safeturn::belief::{Belief, PRESENCE_THRESHOLD, Qmdp, Track};
+    let map = map();
+    let t = table();
+    let net = Arc::new(random_net(17));
+    let scenes = sampled_beliefs(4);
+    let mut checked = 0;
+    for s in scenes.iter().filter(|s| s.cars.len() >= 2).step_by(5) {
+        let (h1, h2) = (s.cars[0], s.cars[1]);
+        let mut ego_only = s.clone();
+        ego_only.cars.clear();
+        ego_only.pedestrians.clear();
+        let track = Track {
+            id: 9,
+            presence: 1.0,
+            hyps: vec![Some(h1), Some(h2)],
+            observed: true,
+        };
+        for qmdp in [Qmdp::Presence, Qmdp::Threshold] {
+            let b = Belief::from_tracks(
+                &map,
+                s.step,
+                s.ego,
+                s.obstacles.clone(),
+                vec![track.clone()],
+                vec![],
+                PRESENCE_THRESHOLD,
+            );
+            let pol = DecomposedQ::safe(net.clone(), t.clone()).with_qmdp(qmdp);
+            let (_, q, ps, mask) = pol.decide_belief(&map, &b);
+            let f = |c: Option<&Car>| net.q(&features(&map, &s.ego, c, None));
+            let p = |c: Option<&Car>| t.ps_pair(&map, &ego_only, c, None);
+            let (q0, q1, q2) = (f(None), f(Some(&h1)), f(Some(&h2)));
+            let (p0, p1, p2) = (p(None), p(Some(&h1)), p(Some(&h2)));
+            for a in 0..4 {
+                let qe = f64::from(q0[a]).min((f64::from(q1[a]) + f64::from(q2[a])) / 2.0);
+                assert_eq!(q[a], qe as f32);
+                assert!((ps[a] - p0[a].min((p1[a] + p2[a]) / 2.0)).abs() < 1e-12);
+            }
+            assert_eq!(mask, safe_actions(&ps, t.meta.checker.threshold));
+        }
+        // A certain belief: the decomposition of its scene.
+        let (a, q, ps, _) = DecomposedQ::safe(net.clone(), t.clone()).decide(&map, s);
+        let (qd, psd) = fused_q_ps(&net, &t, &map, s);
+        assert_eq!((q, ps), (qd, psd));
+        assert!(a < 4);
+        checked += 1;
+    }
+    assert!(checked >= 5, "only {checked} scenes with two cars");
 }

@@ -224,6 +224,151 @@ impl Belief {
     pub fn threshold(&self) -> f64 {
         self.threshold
     }
+
+    /// QMDP over the belief with the scene decomposition (paper eq. 4 and §III-D,
+    /// original-implementation.md §8): for every (car track or absent) × (pedestrian track or
+    /// absent) pair, the expectation of `f` under the pair's hypotheses (see [`Qmdp`]), then the
+    /// element-wise min over the pairs. For a belief of one certain hypothesis per entity both
+    /// weightings are the plain decomposition of its most likely scene.
+    pub fn qmdp_min<const N: usize>(
+        &self,
+        weighting: Qmdp,
+        mut f: impl FnMut(Option<&Car>, Option<&Pedestrian>) -> [f64; N],
+    ) -> [f64; N] {
+        let (cars, peds): (Vec<&Track<Car>>, Vec<&Track<Pedestrian>>) = match weighting {
+            Qmdp::Threshold => (self.cars().collect(), self.pedestrians().collect()),
+            Qmdp::Presence => (
+                self.cars.iter().filter(|t| t.presence > 0.0).collect(),
+                self.pedestrians
+                    .iter()
+                    .filter(|t| t.presence > 0.0)
+                    .collect(),
+            ),
+        };
+        let absent = f(None, None);
+        let mut out = absent;
+        let mut fold = |v: [f64; N]| {
+            for (o, x) in out.iter_mut().zip(v) {
+                *o = o.min(x);
+            }
+        };
+        // Each track alone (the other entity absent): its presence and its hypotheses' mean.
+        let car_alone: Vec<(f64, [f64; N])> = cars
+            .iter()
+            .map(|c| {
+                let (r, n) = hyp_weights(weighting, c);
+                (r, mean(n, |k| f(nth_hyp(weighting, c, k), None)))
+            })
+            .collect();
+        let ped_alone: Vec<(f64, [f64; N])> = peds
+            .iter()
+            .map(|p| {
+                let (r, n) = hyp_weights(weighting, p);
+                (r, mean(n, |k| f(None, nth_hyp(weighting, p, k))))
+            })
+            .collect();
+        for &(r, m) in car_alone.iter().chain(&ped_alone) {
+            fold(mix(&[(r, m), (1.0 - r, absent)]));
+        }
+        for (c, &(rc, mc)) in cars.iter().zip(&car_alone) {
+            for (p, &(rp, mp)) in peds.iter().zip(&ped_alone) {
+                let n = hyp_weights(weighting, c).1.max(hyp_weights(weighting, p).1);
+                let both = mean(n, |k| f(nth_hyp(weighting, c, k), nth_hyp(weighting, p, k)));
+                fold(mix(&[
+                    (rc * rp, both),
+                    (rc * (1.0 - rp), mc),
+                    ((1.0 - rc) * rp, mp),
+                    ((1.0 - rc) * (1.0 - rp), absent),
+                ]));
+            }
+        }
+        out
+    }
+}
+
+fn mean<const N: usize>(n: usize, mut f: impl FnMut(usize) -> [f64; N]) -> [f64; N] {
+    let mut out = [0.0; N];
+    for k in 0..n {
+        for (o, x) in out.iter_mut().zip(f(k)) {
+            *o += x;
+        }
+    }
+    out.map(|x| x / n as f64)
+}
+
+/// Σ w·v over the terms of non-zero weight (a weight-1 term is returned exactly).
+fn mix<const N: usize>(terms: &[(f64, [f64; N])]) -> [f64; N] {
+    let mut out = [0.0; N];
+    for (w, v) in terms.iter().filter(|(w, _)| *w > 0.0) {
+        for (o, x) in out.iter_mut().zip(v) {
+            *o += w * x;
+        }
+    }
+    out
+}
+
+/// How QMDP weighs a track's hypotheses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Qmdp {
+    /// The original: only tracks whose presence exceeds the threshold, the K hypotheses with
+    /// uniform weights (a hypothesis that says "absent" counts as absent).
+    Threshold,
+    /// Every track, weighted by its presence r: r times the mean over its present hypotheses
+    /// plus (1 − r) times the value with the entity absent; the two entities of a pair exist
+    /// independently.
+    #[default]
+    Presence,
+}
+
+impl Qmdp {
+    pub const VALID: &'static str = "presence, threshold";
+
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "presence" => Ok(Qmdp::Presence),
+            "threshold" => Ok(Qmdp::Threshold),
+            _ => Err(Error::InvalidArgument(format!(
+                "unknown QMDP weighting {s:?}; valid: {}",
+                Self::VALID
+            ))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Qmdp::Presence => "presence",
+            Qmdp::Threshold => "threshold",
+        }
+    }
+}
+
+/// A track's (probability present, number of hypotheses averaged over).
+fn hyp_weights<T>(weighting: Qmdp, t: &Track<T>) -> (f64, usize) {
+    match weighting {
+        Qmdp::Threshold => (1.0, t.hyps.len().max(1)),
+        Qmdp::Presence => {
+            let n = t.hyps.iter().flatten().count();
+            if n == 0 {
+                (0.0, 1)
+            } else {
+                (t.presence.min(1.0), n)
+            }
+        }
+    }
+}
+
+/// The k-th hypothesis averaged over: all of them (absent ones included) for
+/// [`Qmdp::Threshold`], the present ones for [`Qmdp::Presence`].
+fn nth_hyp<T>(weighting: Qmdp, t: &Track<T>, k: usize) -> Option<&T> {
+    match weighting {
+        Qmdp::Threshold => t.hyp(k),
+        Qmdp::Presence => {
+            let n = t.hyps.iter().flatten().count();
+            (n > 0)
+                .then(|| t.hyps.iter().flatten().nth(k % n))
+                .flatten()
+        }
+    }
 }
 
 pub trait BeliefUpdater: Send {

@@ -237,48 +237,18 @@ impl PsTable {
     }
 }
 
-/// QMDP over a belief (paper eq. 4 with §III-D's decomposition, original-implementation.md §8):
-/// for every (car track or absent) × (pedestrian track or absent) pair, the average over the K
-/// hypotheses of [`PsTable::ps_pair`] (hypothesis k of each track; a hypothesis that says
-/// "absent" counts as absent, a track with fewer hypotheses repeats them), then the min over
-/// the pairs. Only tracks whose presence exceeds the belief's threshold take part; the weights
-/// are uniform, not presence-based, as the original. For a belief of one certain hypothesis per
-/// entity this is [`PsTable::ps_scene`] of its most likely scene.
 impl PsTable {
-    pub fn ps_belief(&self, map: &Map, belief: &crate::belief::Belief) -> [f64; 4] {
-        use crate::belief::Track;
+    /// P_S over a belief: [`crate::belief::Belief::qmdp_min`] of [`PsTable::ps_pair`]. For a
+    /// belief of one certain hypothesis per entity this is [`PsTable::ps_scene`] of its most
+    /// likely scene.
+    pub fn ps_belief(
+        &self,
+        map: &Map,
+        belief: &crate::belief::Belief,
+        weighting: crate::belief::Qmdp,
+    ) -> [f64; 4] {
         let scene = belief.most_likely();
-        let cars: Vec<Option<&Track<Car>>> = std::iter::once(None)
-            .chain(belief.cars().map(Some))
-            .collect();
-        let peds: Vec<Option<&Track<Pedestrian>>> = std::iter::once(None)
-            .chain(belief.pedestrians().map(Some))
-            .collect();
-        let mut out = [1.0f64; 4];
-        for c in &cars {
-            for p in &peds {
-                let k = c
-                    .map_or(1, |t| t.hyps.len())
-                    .max(p.map_or(1, |t| t.hyps.len()))
-                    .max(1);
-                let mut avg = [0.0f64; 4];
-                for i in 0..k {
-                    let ps = self.ps_pair(
-                        map,
-                        scene,
-                        c.and_then(|t| t.hyp(i)),
-                        p.and_then(|t| t.hyp(i)),
-                    );
-                    for a in 0..4 {
-                        avg[a] += ps[a] / k as f64;
-                    }
-                }
-                for a in 0..4 {
-                    out[a] = out[a].min(avg[a]);
-                }
-            }
-        }
-        out
+        belief.qmdp_min(weighting, |c, p| self.ps_pair(map, scene, c, p))
     }
 }
 

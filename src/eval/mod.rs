@@ -213,6 +213,28 @@ pub fn progress_bar(total: u64) -> ProgressBar {
 /// Writes `value` as pretty JSON through a temporary file and a rename, so a reader never
 /// sees a half-written file.
 pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    write_atomic(path, |f| {
+        serde_json::to_writer_pretty(&mut *f, value)?;
+        f.write_all(b"\n")?;
+        Ok(())
+    })
+}
+
+/// Writes one JSON object per line, atomically as [`write_json_atomic`].
+pub fn write_jsonl_atomic<T: Serialize>(path: &Path, values: &[T]) -> Result<()> {
+    write_atomic(path, |f| {
+        for v in values {
+            serde_json::to_writer(&mut *f, v)?;
+            f.write_all(b"\n")?;
+        }
+        Ok(())
+    })
+}
+
+fn write_atomic(
+    path: &Path,
+    body: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
+) -> Result<()> {
     let werr = |e| Error::Write {
         path: path.to_path_buf(),
         source: e,
@@ -220,11 +242,13 @@ pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(werr)?;
     }
-    let tmp = path.with_extension("json.tmp");
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = std::path::PathBuf::from(tmp);
     {
-        let mut f = std::fs::File::create(&tmp).map_err(werr)?;
-        serde_json::to_writer_pretty(&mut f, value).map_err(|e| Error::Other(e.to_string()))?;
-        f.write_all(b"\n").map_err(werr)?;
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(werr)?);
+        body(&mut f).map_err(werr)?;
+        let f = f.into_inner().map_err(|e| werr(e.into_error()))?;
         f.sync_all().map_err(werr)?;
     }
     std::fs::rename(&tmp, path).map_err(werr)

@@ -13,7 +13,7 @@ use std::sync::Arc;
 use crate::rl::model::QNet;
 
 use crate::behavior::{Agent, SceneIndex, driver_accel};
-use crate::belief::Belief;
+use crate::belief::{Belief, Qmdp};
 use crate::checker::SharedTable;
 use crate::error::{Error, Result};
 use crate::map::Map;
@@ -64,6 +64,8 @@ pub struct PolicyContext {
     pub safe_rl: Option<Arc<QNet>>,
     /// The plain-RL Q-network (`models/rl.json`).
     pub rl: Option<Arc<QNet>>,
+    /// How the belief-based policies weigh the belief's hypotheses.
+    pub qmdp: Qmdp,
 }
 
 impl PolicyKind {
@@ -136,9 +138,11 @@ impl PolicyKind {
         };
         Ok(match self {
             PolicyKind::RuleBased => Box::new(RuleBased),
-            PolicyKind::SafeRuleBased => Box::new(SafeRuleBased::new(table()?)),
-            PolicyKind::SafeRl => Box::new(DecomposedQ::safe(net(&ctx.safe_rl)?, table()?)),
-            PolicyKind::Rl => Box::new(DecomposedQ::plain(net(&ctx.rl)?)),
+            PolicyKind::SafeRuleBased => Box::new(SafeRuleBased::new(table()?, ctx.qmdp)),
+            PolicyKind::SafeRl => {
+                Box::new(DecomposedQ::safe(net(&ctx.safe_rl)?, table()?).with_qmdp(ctx.qmdp))
+            }
+            PolicyKind::Rl => Box::new(DecomposedQ::plain(net(&ctx.rl)?).with_qmdp(ctx.qmdp)),
         })
     }
 }

@@ -1,7 +1,8 @@
-//! The learned policies on the decomposed scene (paper §III-D, eq. 8–9): the belief's most
-//! likely scene is split into canonical scenes, one per (car or absent) × (pedestrian or
-//! absent), the one with both absent included; Q (from the network on the pair's 12-D
-//! features) and P_S (from the table) are fused with an element-wise min over the pairs.
+//! The learned policies on the decomposed belief (paper eq. 4, §III-D, eq. 8–9): the belief is
+//! split into canonical scenes, one per (car track or absent) × (pedestrian track or absent),
+//! the one with both absent included; Q (from the network on the pair's 12-D features) and P_S
+//! (from the table) are averaged over the tracks' hypotheses (QMDP) and fused with an
+//! element-wise min over the pairs ([`Belief::qmdp_min`]).
 //!
 //! - safe RL: argmax of the fused Q over A_safe = {a : fused P_S(a) > λ}, the safest action
 //!   when A_safe is empty;
@@ -10,7 +11,7 @@
 use std::sync::Arc;
 
 use super::Policy;
-use crate::belief::Belief;
+use crate::belief::{Belief, Qmdp};
 use crate::checker::{SharedTable, safe_actions};
 use crate::map::Map;
 use crate::params::Params;
@@ -76,6 +77,7 @@ pub fn masked_argmax(q: &[f32; 4], mask: &[bool; 4]) -> usize {
 pub struct DecomposedQ {
     pub net: Arc<QNet>,
     pub table: Option<SharedTable>,
+    pub qmdp: Qmdp,
 }
 
 impl DecomposedQ {
@@ -83,27 +85,57 @@ impl DecomposedQ {
         DecomposedQ {
             net,
             table: Some(table),
+            qmdp: Qmdp::default(),
         }
     }
 
     pub fn plain(net: Arc<QNet>) -> Self {
-        DecomposedQ { net, table: None }
+        DecomposedQ {
+            net,
+            table: None,
+            qmdp: Qmdp::default(),
+        }
     }
 
-    /// The chosen action with the fused Q, the fused P_S (all 1 without a table) and A_safe.
+    pub fn with_qmdp(mut self, qmdp: Qmdp) -> Self {
+        self.qmdp = qmdp;
+        self
+    }
+
+    /// The chosen action with the fused Q, the fused P_S (all 1 without a table) and A_safe, on
+    /// a certain scene.
     pub fn decide(&self, map: &Map, scene: &Scene) -> (usize, [f32; 4], [f64; 4], [bool; 4]) {
-        match &self.table {
-            Some(t) => {
-                let (q, ps) = fused_q_ps(&self.net, t, map, scene);
-                let mask = safe_actions(&ps, t.meta.checker.threshold);
-                (masked_argmax(&q, &mask), q, ps, mask)
+        self.decide_belief(map, &Belief::new(scene.clone()))
+    }
+
+    /// The same over a belief: QMDP over each track's hypotheses, min over the pairs.
+    pub fn decide_belief(
+        &self,
+        map: &Map,
+        belief: &Belief,
+    ) -> (usize, [f32; 4], [f64; 4], [bool; 4]) {
+        let scene = belief.most_likely();
+        let ego = &scene.ego;
+        let fused = belief.qmdp_min::<8>(self.qmdp, |c, p| {
+            let q = self.net.q(&features(map, ego, c, p));
+            let ps = self
+                .table
+                .as_ref()
+                .map_or([1.0; 4], |t| t.ps_pair(map, scene, c, p));
+            let mut v = [0.0; 8];
+            for a in 0..4 {
+                v[a] = f64::from(q[a]);
+                v[4 + a] = ps[a];
             }
-            None => {
-                let q = fused_q(&self.net, map, scene);
-                let mask = [true; 4];
-                (masked_argmax(&q, &mask), q, [1.0; 4], mask)
-            }
-        }
+            v
+        });
+        let q = std::array::from_fn(|a| fused[a] as f32);
+        let ps = std::array::from_fn(|a| fused[4 + a]);
+        let mask = match &self.table {
+            Some(t) => safe_actions(&ps, t.meta.checker.threshold),
+            None => [true; 4],
+        };
+        (masked_argmax(&q, &mask), q, ps, mask)
     }
 }
 
@@ -117,6 +149,6 @@ impl Policy for DecomposedQ {
     }
 
     fn act(&mut self, map: &Map, _params: &Params, belief: &Belief) -> usize {
-        self.decide(map, belief.most_likely()).0
+        self.decide_belief(map, belief).0
     }
 }

@@ -3,20 +3,22 @@
 //! hypotheses, then the min over the decomposed scenes: `PsTable::ps_belief`).
 
 use super::{Policy, RuleBased};
-use crate::belief::Belief;
+use crate::belief::{Belief, Qmdp};
 use crate::checker::{SharedTable, safe_actions, safest_action};
 use crate::map::Map;
 use crate::params::Params;
 
 pub struct SafeRuleBased {
     pub table: SharedTable,
+    pub qmdp: Qmdp,
     rule: RuleBased,
 }
 
 impl SafeRuleBased {
-    pub fn new(table: SharedTable) -> Self {
+    pub fn new(table: SharedTable, qmdp: Qmdp) -> Self {
         SafeRuleBased {
             table,
+            qmdp,
             rule: RuleBased,
         }
     }
@@ -29,7 +31,7 @@ impl Policy for SafeRuleBased {
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
         let a = self.rule.act(map, params, belief);
-        let ps = self.table.ps_belief(map, belief);
+        let ps = self.table.ps_belief(map, belief, self.qmdp);
         if safe_actions(&ps, self.table.meta.checker.threshold)[a] {
             a
         } else {

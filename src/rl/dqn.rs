@@ -252,6 +252,7 @@ pub fn evaluate_net(
                 table: table.cloned(),
                 safe_rl: Some(net),
                 rl: None,
+                qmdp: Default::default(),
             },
         )
     } else {
@@ -261,6 +262,7 @@ pub fn evaluate_net(
                 table: None,
                 safe_rl: None,
                 rl: Some(net),
+                qmdp: Default::default(),
             },
         )
     };

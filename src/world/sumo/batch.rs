@@ -108,6 +108,26 @@ pub struct EpisodeRecord {
     pub collision: Option<String>,
 }
 
+impl EpisodeRecord {
+    /// The line of a mirror episode (one attempt, no SUMO report).
+    pub fn mirror(record: &EvalRecord, r: &EpisodeResult) -> Self {
+        EpisodeRecord {
+            scenario: record.scenario.clone(),
+            policy: record.policy.clone(),
+            updater: record.updater.clone(),
+            world: record.world.clone(),
+            seed: record.seed,
+            episode: r.episode,
+            outcome: r.outcome.into(),
+            steps: r.steps,
+            attempts: 1,
+            disagreements: 0,
+            error: None,
+            collision: None,
+        }
+    }
+}
+
 fn default_updater() -> String {
     UpdaterKind::Previous.name().to_string()
 }

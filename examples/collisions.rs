@@ -1,0 +1,158 @@
+//! Where does a policy collide? Runs a scenario on the mirror and prints the last decisions
+//! before each collision: the ego, the rule-based action, the chosen action, P_S over the
+//! belief and A_safe, the true road users and the belief's tracks.
+//!
+//! cargo run --release --example collisions [scenario] [policy] [updater] [episodes] [shown]
+//! (SHOW_STEPS=N: how many steps are shown before each collision; QMDP=presence|threshold.)
+
+use std::sync::Arc;
+
+use safeturn::belief::{Qmdp, UpdaterKind, UpdaterSpec};
+use safeturn::checker::{CheckerParams, PsTable, safe_actions};
+use safeturn::eval::{Controller, run_episode};
+use safeturn::map::Map;
+use safeturn::params::Params;
+use safeturn::policy::{Policy, PolicyContext, PolicyKind, RuleBased};
+use safeturn::rl::model::QNet;
+use safeturn::scenario::Scenario;
+use safeturn::scene::Outcome;
+use safeturn::sensor::Sensor;
+use safeturn::world::{MirrorWorld, World};
+
+fn main() -> safeturn::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |i: usize, d: &'static str| args.get(i).map_or(d, |s| s.as_str()).to_string();
+    let sc = Scenario::get(&arg(1, "b"))?;
+    let kind = PolicyKind::parse(&arg(2, "safe-rule-based"))?;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let spec = UpdaterSpec::load(
+        UpdaterKind::parse(&arg(3, "particle"))?,
+        &root.join("models/belief"),
+    )?;
+    let episodes: u64 = arg(4, "2000").parse().unwrap_or(2000);
+    let shown: usize = arg(5, "3").parse().unwrap_or(3);
+    let show_steps: usize = std::env::var("SHOW_STEPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(12);
+    let params = Params::default();
+    let map = Arc::new(Map::load_default()?);
+    let table = Arc::new(
+        PsTable::load_or_build(
+            &root.join("cache"),
+            &map,
+            &params,
+            &CheckerParams::default(),
+            true,
+        )?
+        .0,
+    );
+    let load = |n: &str| -> safeturn::Result<Arc<QNet>> {
+        Ok(Arc::new(QNet::load(
+            &root.join(format!("models/{n}.json")),
+            &params.ego_actions,
+        )?))
+    };
+    let qmdp = Qmdp::parse(&std::env::var("QMDP").unwrap_or_else(|_| "presence".into()))?;
+    let ctx = PolicyContext {
+        table: Some(table.clone()),
+        safe_rl: Some(load("safe-rl")?),
+        rl: Some(load("rl")?),
+        qmdp,
+    };
+    let mut pol = kind.build(&ctx)?;
+    let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
+    let mut sensor = Sensor::new(sc.sensor)?;
+    let mut upd = spec.build(&sc.sensor)?;
+    let (mut collisions, mut printed) = (0, 0);
+    for ep in 0..episodes {
+        let seed = safeturn::seed::episode_seed(1, sc.name, ep);
+        let mut log: Vec<String> = Vec::new();
+        let ctl = Controller {
+            sensor: &mut sensor,
+            updater: upd.as_mut(),
+            policy: pol.as_mut(),
+        };
+        let (outcome, steps) = run_episode(&mut w, ctl, &params, seed, |v| {
+            let rule = RuleBased.act(&map, &params, v.belief);
+            let ps = table.ps_belief(&map, v.belief, qmdp);
+            let mask = safe_actions(&ps, table.meta.checker.threshold);
+            let cars: Vec<String> = v
+                .truth
+                .cars
+                .iter()
+                .map(|c| {
+                    let (r, s) = c.route.unwrap();
+                    let seen = if safeturn::sensor::visible(&map, v.truth, c.pos) {
+                        ""
+                    } else {
+                        " hidden"
+                    };
+                    format!("{}@{:.1} v{:.1}{seen}", map.routes[r].id, s, c.speed)
+                })
+                .collect();
+            let peds: Vec<String> = v
+                .truth
+                .pedestrians
+                .iter()
+                .map(|p| {
+                    p.on.map_or("off".into(), |o| {
+                        format!(
+                            "{}@{:.1} d{:+} v{:.1}",
+                            map.crossings[o.crossing].id, o.s, o.dir, p.speed
+                        )
+                    })
+                })
+                .collect();
+            let tracks: Vec<String> = v
+                .belief
+                .car_tracks()
+                .iter()
+                .map(|t| {
+                    let n = t.hyps.iter().flatten().count();
+                    format!(
+                        "c{}:{:.2}/{}{}",
+                        t.id,
+                        t.presence,
+                        n,
+                        if t.observed { "*" } else { "" }
+                    )
+                })
+                .chain(v.belief.pedestrian_tracks().iter().map(|t| {
+                    let n = t.hyps.iter().flatten().count();
+                    format!(
+                        "p{}:{:.2}/{}{}",
+                        t.id,
+                        t.presence,
+                        n,
+                        if t.observed { "*" } else { "" }
+                    )
+                }))
+                .collect();
+            log.push(format!(
+                "  step {:>3} ego s {:.2} v {:.2} | rule {} act {} | P_S {:.3?} safe {:?} | cars {:?} peds {:?} | tracks {:?}",
+                v.truth.step, v.truth.ego.s, v.truth.ego.speed, rule, v.action, ps, mask,
+                cars, peds, tracks
+            ));
+        })?;
+        if outcome == Outcome::Collision {
+            collisions += 1;
+            if printed < shown {
+                printed += 1;
+                println!("episode {ep}: collision at step {steps}");
+                for l in &log[log.len().saturating_sub(show_steps)..] {
+                    println!("{l}");
+                }
+                let s = w.scene();
+                println!("  final ego s {:.2} v {:.2}", s.ego.s, s.ego.speed);
+            }
+        }
+    }
+    println!(
+        "{collisions} collisions in {episodes} episodes of scenario {} ({} with {})",
+        sc.name,
+        kind.name(),
+        spec.name()
+    );
+    Ok(())
+}
