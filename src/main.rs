@@ -71,6 +71,58 @@ struct TableArgs {
     qmdp: String,
 }
 
+/// The controller of one episode: policy, belief updater and which episode (`run`, `render`).
+#[derive(Args, Clone)]
+struct EpisodeArgs {
+    #[arg(long, default_value = "rule-based")]
+    policy: String,
+    /// Belief updater the policy acts on: previous, ensemble or particle.
+    #[arg(long, default_value = "previous")]
+    updater: String,
+    /// Directory of the trained belief ensemble (safeturn train-belief).
+    #[arg(id = "belief_models", long = "belief-models", default_value_os_t = default_models())]
+    models: PathBuf,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Episode index within the run seed (the evaluator's episode numbering).
+    #[arg(long, default_value_t = 0)]
+    episode: u64,
+    #[command(flatten)]
+    map: MapArgs,
+    #[command(flatten)]
+    table: TableArgs,
+}
+
+/// [`EpisodeArgs`] parsed and loaded.
+struct Episode {
+    pk: PolicyKind,
+    uk: UpdaterKind,
+    spec: UpdaterSpec,
+    map: Arc<Map>,
+    ctx: PolicyContext,
+    seed: u64,
+    episode: u64,
+}
+
+impl EpisodeArgs {
+    fn resolve(&self, params: &Params) -> Result<Episode> {
+        let pk = PolicyKind::parse(&self.policy)?;
+        let uk = UpdaterKind::parse(&self.updater)?;
+        let spec = UpdaterSpec::load(uk, &self.models)?;
+        let map = Arc::new(self.map.load(params)?);
+        let ctx = self.table.context(&map, params, &[pk])?;
+        Ok(Episode {
+            pk,
+            uk,
+            spec,
+            map,
+            ctx,
+            seed: self.seed,
+            episode: self.episode,
+        })
+    }
+}
+
 impl TableArgs {
     /// The same options for a SUMO worker process.
     fn worker_args(&self) -> Vec<String> {
@@ -308,19 +360,8 @@ enum Command {
         world: String,
         #[arg(long, default_value = "e")]
         scenario: String,
-        #[arg(long, default_value = "rule-based")]
-        policy: String,
-        /// Belief updater the policy acts on: previous, ensemble or particle.
-        #[arg(long, default_value = "previous")]
-        updater: String,
-        /// Directory of the trained belief ensemble (safeturn train-belief).
-        #[arg(id = "belief_models", long = "belief-models", default_value_os_t = default_models())]
-        models: PathBuf,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Episode index within the run seed (the evaluator's episode numbering).
-        #[arg(long, default_value_t = 0)]
-        episode: u64,
+        #[command(flatten)]
+        ep: EpisodeArgs,
         /// CSV trace of the ground truth and of the observations, per step and entity.
         #[arg(long)]
         trace: Option<PathBuf>,
@@ -338,10 +379,6 @@ enum Command {
         /// SUMO: delay between GUI steps (ms).
         #[arg(long, default_value_t = 100)]
         gui_delay: u32,
-        #[command(flatten)]
-        map: MapArgs,
-        #[command(flatten)]
-        table: TableArgs,
     },
     /// Draw one step of an episode as SVG: lanes, crossings, buildings, the ego, true and
     /// observed road users, phantoms and sight lines.
@@ -350,27 +387,13 @@ enum Command {
         world: String,
         #[arg(long, default_value = "b")]
         scenario: String,
-        #[arg(long, default_value = "rule-based")]
-        policy: String,
-        #[arg(long, default_value = "previous")]
-        updater: String,
-        /// Directory of the trained belief ensemble (safeturn train-belief).
-        #[arg(id = "belief_models", long = "belief-models", default_value_os_t = default_models())]
-        models: PathBuf,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Episode index within the run seed (the evaluator's episode numbering).
-        #[arg(long, default_value_t = 0)]
-        episode: u64,
+        #[command(flatten)]
+        ep: EpisodeArgs,
         /// Step to draw (the last step is drawn if the episode ends earlier).
         #[arg(long, default_value_t = 0)]
         step: u32,
         #[arg(long, default_value = "scene.svg")]
         out: PathBuf,
-        #[command(flatten)]
-        map: MapArgs,
-        #[command(flatten)]
-        table: TableArgs,
     },
     /// Write a building as a SUMO additional file of `<poly>` shapes (the mirror's geometry).
     Obstacles {
@@ -695,27 +718,25 @@ fn run(cli: Cli) -> Result<()> {
         Command::Run {
             world,
             scenario,
-            policy,
-            updater,
-            models,
-            seed,
-            episode,
+            ep,
             trace,
             sumo,
             fcd,
             collisions,
             gui,
             gui_delay,
-            map,
-            table,
         } => {
             let kind = WorldKind::parse(&world)?;
             let sc = Scenario::get(&scenario)?;
-            let pk = PolicyKind::parse(&policy)?;
-            let uk = UpdaterKind::parse(&updater)?;
-            let spec = UpdaterSpec::load(uk, &models)?;
-            let map = Arc::new(map.load(&params)?);
-            let ctx = table.context(&map, &params, &[pk])?;
+            let Episode {
+                pk,
+                uk,
+                spec,
+                map,
+                ctx,
+                seed,
+                episode,
+            } = ep.resolve(&params)?;
             let mut w: Box<dyn World> = match kind {
                 WorldKind::Mirror => Box::new(MirrorWorld::new(map.clone(), params, sc.clone())),
                 WorldKind::Sumo => Box::new(SumoWorld::new(
@@ -893,23 +914,21 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render {
             world,
             scenario,
-            policy,
-            updater,
-            models,
-            seed,
-            episode,
+            ep,
             step,
             out,
-            map,
-            table,
         } => {
             WorldKind::parse(&world)?;
             let sc = Scenario::get(&scenario)?;
-            let pk = PolicyKind::parse(&policy)?;
-            let uk = UpdaterKind::parse(&updater)?;
-            let spec = UpdaterSpec::load(uk, &models)?;
-            let map = Arc::new(map.load(&params)?);
-            let ctx = table.context(&map, &params, &[pk])?;
+            let Episode {
+                pk,
+                uk,
+                spec,
+                map,
+                ctx,
+                seed,
+                episode,
+            } = ep.resolve(&params)?;
             let frame = safeturn::render::capture(
                 &map,
                 &params,
