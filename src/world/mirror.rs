@@ -2,37 +2,25 @@
 //! paper's behaviour models. Kinematics are SUMO's default Euler update: v' = v + a·dt clamped
 //! to [0, speed limit], then s' = s + v'·dt.
 //!
-//! Buildings come from the scenario's [`ObstacleSpec`] and are drawn from the world's random
-//! stream at the start of an episode:
-//! - `None`: no building.
-//! - `OnCarSide` (scenario b): the building stands on the side the single initial car comes
-//!   from (west for a car from the west, east for one from the east), with a width drawn from
-//!   the scenario's widths. The paper generates the initial scene "such that the incoming car is
-//!   always occluded": while the car is visible from the ego's front bumper, its initial
-//!   position is redrawn (same distribution, same speed), up to [`OCCLUDED_START_TRIES`] times;
-//!   if it is still visible, it is put where its route enters the window (the farthest start,
-//!   occluded by any building of the scenario table).
-//! - `Random` (scenario e): none, west or east with probability 1/3 each, random width.
+//! The initial scene and the births come from [`super::spawn`], shared with SUMO.
 
 use std::sync::Arc;
 
-use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::behavior::{Agent, SceneIndex, advance, driver_accel, noise_applies, pedestrian_speed};
 use crate::error::Result;
 use crate::map::{Map, RouteId};
-use crate::obstacles::{Side, building, random_width};
 use crate::params::Params;
-use crate::scenario::{InitialCars, InitialPedestrians, ObstacleSpec, Scenario};
-use crate::scene::{Car, EgoState, EntityId, OnCrossing, Outcome, Pedestrian, Scene};
+use crate::scenario::Scenario;
+use crate::scene::{Car, EgoState, EntityId, Obstacle, OnCrossing, Outcome, Pedestrian, Scene};
 use crate::seed::{Stream, rng};
 
 use super::World;
+use super::spawn::{self, PedestrianDraw, Populate};
 
-/// How often scenario b redraws the initial car's position to start it occluded.
-pub const OCCLUDED_START_TRIES: u32 = 100;
+pub use super::spawn::OCCLUDED_START_TRIES;
 
 pub struct MirrorWorld {
     map: Arc<Map>,
@@ -127,44 +115,6 @@ impl MirrorWorld {
         }
     }
 
-    /// Whether a car may be placed at (route, s) without overlapping or crowding another vehicle.
-    fn has_room(&self, route: RouteId, s: f64) -> bool {
-        let (p, _) = self.map.routes[route].pose(s);
-        let clearance = self.map.vtypes.car.length + self.params.spawn_gap;
-        (self.scene.ego.pos - p).norm() > clearance
-            && self
-                .scene
-                .cars
-                .iter()
-                .all(|c| (c.pos - p).norm() > clearance)
-    }
-
-    fn pedestrian_on(&mut self, crossing: usize, s: f64, dir: f64, speed: f64) -> Pedestrian {
-        let c = &self.map.crossings[crossing];
-        let half = (c.width / 2.0 - self.params.pedestrian.lateral_margin).max(0.0);
-        let t = if half > 0.0 {
-            self.rng.random_range(-half..=half)
-        } else {
-            0.0
-        };
-        let on = OnCrossing {
-            crossing,
-            s,
-            t,
-            dir,
-        };
-        let (pos, heading) = Self::pedestrian_pose(&self.map, on);
-        let id = self.next_id;
-        self.next_id += 1;
-        Pedestrian {
-            id,
-            pos,
-            heading,
-            speed,
-            on: Some(on),
-        }
-    }
-
     fn pedestrian_pose(map: &Map, on: OnCrossing) -> (crate::geometry::Vec2, f64) {
         let (pos, h) = map.crossings[on.crossing].path.to_world(on.s, on.t);
         (
@@ -175,130 +125,6 @@ impl MirrorWorld {
                 crate::geometry::wrap_angle(h + std::f64::consts::PI)
             },
         )
-    }
-
-    fn random_speed(&mut self, (lo, hi): (u32, u32)) -> f64 {
-        f64::from(self.rng.random_range(lo..=hi))
-    }
-
-    fn spawn_pedestrian(&mut self, anywhere: bool) {
-        let k = self.rng.random_range(0..self.map.crossings.len());
-        let dir = if self.rng.random_bool(0.5) { 1.0 } else { -1.0 };
-        let len = self.map.crossings[k].path.length();
-        let s = if anywhere {
-            self.rng.random_range(0.0..=len)
-        } else if dir > 0.0 {
-            0.0
-        } else {
-            len
-        };
-        let v = self
-            .rng
-            .random_range(0.0..=self.params.pedestrian.v_spawn_max);
-        let p = self.pedestrian_on(k, s, dir, v);
-        self.scene.pedestrians.push(p);
-    }
-
-    fn spawn_car_at_entry(&mut self) {
-        let routes = &self.map.car_routes;
-        let r = routes[self.rng.random_range(0..routes.len())];
-        let v = self.random_speed(self.scenario.birth_speeds);
-        let s = self.map.routes[r].window_entry_s;
-        if self.has_room(r, s) {
-            let car = self.car_on(r, s, v);
-            self.scene.cars.push(car);
-        }
-    }
-
-    fn place_building(&mut self, side: Side) -> Result<()> {
-        let width = random_width(&mut self.rng, &self.scenario.obstacle_widths)?;
-        let b = building(&self.map, side, width)?;
-        self.scene.obstacles.push(b);
-        Ok(())
-    }
-
-    fn car_visible(&self, car: &Car) -> bool {
-        crate::sensor::visible(&self.map, &self.scene, car.pos)
-    }
-
-    fn initial_scene(&mut self) -> Result<()> {
-        match self.scenario.initial_cars.clone() {
-            InitialCars::None => {}
-            InitialCars::One { routes, speeds } => {
-                let id = routes[self.rng.random_range(0..routes.len())];
-                let r = self
-                    .map
-                    .route_by_id(id)
-                    .expect("scenario routes exist in the route file");
-                let route = &self.map.routes[r];
-                let (entry, span) = (
-                    route.window_entry_s,
-                    (route.stop_line_s - route.window_entry_s).floor() as u32,
-                );
-                let s = entry + f64::from(self.rng.random_range(0..=span));
-                let v = self.random_speed(speeds);
-                let mut car = self.car_on(r, s, v);
-                if self.scenario.obstacles == ObstacleSpec::OnCarSide {
-                    self.place_building(Side::of_route(&self.map, r)?)?;
-                    let mut tries = 0;
-                    while self.car_visible(&car) && tries < OCCLUDED_START_TRIES {
-                        let s = entry + f64::from(self.rng.random_range(0..=span));
-                        car = self.car_at(car.id, r, s, v);
-                        tries += 1;
-                    }
-                    if self.car_visible(&car) {
-                        car = self.car_at(car.id, r, entry, v);
-                    }
-                }
-                self.scene.cars.push(car);
-            }
-            InitialCars::Random => {
-                for _ in 0..self.scenario.max_cars {
-                    if !self.rng.random_bool(self.scenario.car_birth) {
-                        continue;
-                    }
-                    let routes = &self.map.car_routes;
-                    let r = routes[self.rng.random_range(0..routes.len())];
-                    let route = &self.map.routes[r];
-                    let steps = ((route.window_exit_s - route.window_entry_s) / 0.5).floor() as u32;
-                    let s =
-                        route.window_entry_s + 0.5 * f64::from(self.rng.random_range(0..=steps));
-                    let v = self.random_speed(self.scenario.birth_speeds);
-                    if self.has_room(r, s) {
-                        let car = self.car_on(r, s, v);
-                        self.scene.cars.push(car);
-                    }
-                }
-            }
-        }
-        match self.scenario.obstacles {
-            ObstacleSpec::None => {}
-            ObstacleSpec::OnCarSide => {
-                if self.scene.obstacles.is_empty() {
-                    return Err(crate::error::Error::InvalidArgument(format!(
-                        "scenario {}: a building on the car's side needs exactly one initial car",
-                        self.scenario.name
-                    )));
-                }
-            }
-            ObstacleSpec::Random => match self.rng.random_range(0..3u32) {
-                0 => {}
-                1 => self.place_building(Side::West)?,
-                _ => self.place_building(Side::East)?,
-            },
-        }
-        match self.scenario.initial_pedestrians {
-            InitialPedestrians::None => {}
-            InitialPedestrians::One => self.spawn_pedestrian(true),
-            InitialPedestrians::Random => {
-                for _ in 0..self.scenario.max_pedestrians {
-                    if self.rng.random_bool(self.scenario.pedestrian_birth) {
-                        self.spawn_pedestrian(true);
-                    }
-                }
-            }
-        }
-        Ok(())
     }
 
     fn evaluate_outcome(&self) -> Outcome {
@@ -329,7 +155,7 @@ impl World for MirrorWorld {
             pedestrians: vec![],
             obstacles: vec![],
         };
-        self.initial_scene()?;
+        spawn::initial_scene(self)?;
         self.outcome = self.evaluate_outcome();
         Ok(())
     }
@@ -393,16 +219,7 @@ impl World for MirrorWorld {
             ped.on
                 .is_some_and(|on| on.s >= 0.0 && on.s <= map.crossings[on.crossing].path.length())
         });
-        if self.scene.cars.len() < self.scenario.max_cars
-            && self.rng.random_bool(self.scenario.car_birth)
-        {
-            self.spawn_car_at_entry();
-        }
-        if self.scene.pedestrians.len() < self.scenario.max_pedestrians
-            && self.rng.random_bool(self.scenario.pedestrian_birth)
-        {
-            self.spawn_pedestrian(false);
-        }
+        spawn::births(self)?;
 
         self.scene.step += 1;
         self.outcome = self.evaluate_outcome();
@@ -419,5 +236,57 @@ impl World for MirrorWorld {
 
     fn map(&self) -> &Map {
         &self.map
+    }
+}
+
+impl Populate for MirrorWorld {
+    fn rng(&mut self) -> &mut ChaCha8Rng {
+        &mut self.rng
+    }
+
+    fn shared_map(&self) -> Arc<Map> {
+        self.map.clone()
+    }
+
+    fn params(&self) -> &Params {
+        &self.params
+    }
+
+    fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    fn truth(&self) -> &Scene {
+        &self.scene
+    }
+
+    fn add_car(&mut self, route: RouteId, s: f64, v: f64) -> Result<bool> {
+        let car = self.car_on(route, s, v);
+        self.scene.cars.push(car);
+        Ok(true)
+    }
+
+    fn add_pedestrian(&mut self, d: PedestrianDraw, _anywhere: bool) -> Result<()> {
+        let on = OnCrossing {
+            crossing: d.crossing,
+            s: d.s,
+            t: d.t,
+            dir: d.dir,
+        };
+        let (pos, heading) = Self::pedestrian_pose(&self.map, on);
+        let id = self.next_id;
+        self.next_id += 1;
+        self.scene.pedestrians.push(Pedestrian {
+            id,
+            pos,
+            heading,
+            speed: d.speed,
+            on: Some(on),
+        });
+        Ok(())
+    }
+
+    fn add_obstacle(&mut self, obstacle: Obstacle) {
+        self.scene.obstacles.push(obstacle);
     }
 }

@@ -2,6 +2,7 @@
 //! controller code is the same for all of them.
 
 pub mod mirror;
+pub mod spawn;
 pub mod sumo;
 
 use crate::error::{Error, Result};

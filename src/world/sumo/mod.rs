@@ -19,20 +19,18 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{Error, Result};
 use crate::geometry::{Vec2, unit, v2, wrap_angle};
 use crate::map::{LaneKind, Map, RouteId};
-use crate::obstacles::{Side, building, random_width};
 use crate::params::Params;
-use crate::scenario::{InitialCars, InitialPedestrians, ObstacleSpec, Scenario};
+use crate::scenario::Scenario;
 use crate::scene::{Car, EgoState, EntityId, Outcome, Pedestrian, Scene};
 use crate::seed::{Stream, rng, splitmix64};
-use crate::world::mirror::OCCLUDED_START_TRIES;
 
 use super::World;
+use super::spawn::{self, PedestrianDraw, Populate};
 pub use api::SumoApi;
 pub use bridge::{Backend, INSTALL_HINT, Sumo};
 
@@ -149,6 +147,8 @@ pub struct SumoWorld {
     persons: HashMap<String, EntityId>,
     /// Cars added since the last step (checked for refused insertions).
     pending: Vec<String>,
+    /// Their centres, for the room rule until SUMO reports them.
+    placed: Vec<Vec2>,
     /// Per crossing: the ends at path s = 0 and s = length.
     ends: Vec<[CrossingEnd; 2]>,
     car_decel: f64,
@@ -224,6 +224,7 @@ impl SumoWorld {
             commanded: -1.0,
             persons: HashMap::new(),
             pending: vec![],
+            placed: vec![],
             ends,
             car_decel: 4.5,
             car_min_gap: 1.0,
@@ -387,20 +388,6 @@ impl SumoWorld {
         id
     }
 
-    /// Whether a car may be placed at (route, s): the mirror's room rule.
-    fn has_room(&self, route: RouteId, s: f64, placed: &[Vec2]) -> bool {
-        let (p, _) = self.map.routes[route].pose(s);
-        let clearance = self.map.vtypes.car.length + self.params.spawn_gap;
-        (self.scene.ego.pos - p).norm() > clearance
-            && self
-                .scene
-                .cars
-                .iter()
-                .map(|c| c.pos)
-                .chain(placed.iter().copied())
-                .all(|q| (q - p).norm() > clearance)
-    }
-
     /// Inserts a car whose centre is at `s` along `route`, with speed `v`.
     fn add_car(&mut self, route: RouteId, s: f64, v: f64) -> Result<bool> {
         let map = self.map.clone();
@@ -430,32 +417,16 @@ impl SumoWorld {
         self.stats.spawn_time += t.elapsed();
         self.cars.insert(vid.clone(), CarInfo { id, route });
         self.pending.push(vid);
+        self.placed.push(r.pose(s).0);
         Ok(true)
     }
 
-    /// The mirror's pedestrian draws (crossing, direction, position, speed, lateral offset), then
-    /// a SUMO person on that crossing walking to the far sidewalk.
-    fn spawn_pedestrian(&mut self, anywhere: bool) -> Result<()> {
+    /// A SUMO person for the shared pedestrian draw, walking to the far sidewalk (SUMO's
+    /// striping model picks the lateral position).
+    fn add_person(&mut self, d: PedestrianDraw, anywhere: bool) -> Result<()> {
         let map = self.map.clone();
-        let k = self.rng.random_range(0..map.crossings.len());
-        let dir = if self.rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        let (k, dir, s) = (d.crossing, d.dir, d.s);
         let cr = &map.crossings[k];
-        let len = cr.path.length();
-        let s = if anywhere {
-            self.rng.random_range(0.0..=len)
-        } else if dir > 0.0 {
-            0.0
-        } else {
-            len
-        };
-        let _spawn_speed = self
-            .rng
-            .random_range(0.0..=self.params.pedestrian.v_spawn_max);
-        let half = (cr.width / 2.0 - self.params.pedestrian.lateral_margin).max(0.0);
-        if half > 0.0 {
-            // Drawn to keep the mirror's random sequence; SUMO's striping model picks the stripe.
-            let _t: f64 = self.rng.random_range(-half..=half);
-        }
         let (from, to) = if dir > 0.0 {
             (self.ends[k][0].clone(), self.ends[k][1].clone())
         } else {
@@ -507,109 +478,6 @@ impl SumoWorld {
         self.stats.spawn_time += t.elapsed();
         res?;
         self.persons.insert(pid, id);
-        Ok(())
-    }
-
-    fn spawn_car_at_entry(&mut self) -> Result<()> {
-        let routes = self.map.car_routes.clone();
-        let r = routes[self.rng.random_range(0..routes.len())];
-        let (lo, hi) = self.scenario.birth_speeds;
-        let v = f64::from(self.rng.random_range(lo..=hi));
-        let s = self.map.routes[r].window_entry_s;
-        if self.has_room(r, s, &[]) {
-            self.add_car(r, s, v)?;
-        }
-        Ok(())
-    }
-
-    /// A building of the scenario (an occluder for the sensor; SUMO does not know it).
-    fn place_building(&mut self, side: Side) -> Result<()> {
-        let width = random_width(&mut self.rng, &self.scenario.obstacle_widths)?;
-        let b = building(&self.map, side, width)?;
-        self.scene.obstacles.push(b);
-        Ok(())
-    }
-
-    /// The mirror's initial scene, with the same random draws.
-    fn initial_scene(&mut self) -> Result<()> {
-        match self.scenario.initial_cars.clone() {
-            InitialCars::None => {}
-            InitialCars::One { routes, speeds } => {
-                let id = routes[self.rng.random_range(0..routes.len())];
-                let r = self.map.route_by_id(id).ok_or_else(|| {
-                    Error::Other(format!("scenario route {id} is not in the route file"))
-                })?;
-                let route = &self.map.routes[r];
-                let (entry, span) = (
-                    route.window_entry_s,
-                    (route.stop_line_s - route.window_entry_s).floor() as u32,
-                );
-                let mut s = entry + f64::from(self.rng.random_range(0..=span));
-                let v = f64::from(self.rng.random_range(speeds.0..=speeds.1));
-                if self.scenario.obstacles == ObstacleSpec::OnCarSide {
-                    // The mirror's occluded start (scenario b), with the same draws.
-                    self.place_building(Side::of_route(&self.map, r)?)?;
-                    let visible = |w: &Self, s: f64| {
-                        crate::sensor::visible(&w.map, &w.scene, w.map.routes[r].pose(s).0)
-                    };
-                    let mut tries = 0;
-                    while visible(self, s) && tries < OCCLUDED_START_TRIES {
-                        s = entry + f64::from(self.rng.random_range(0..=span));
-                        tries += 1;
-                    }
-                    if visible(self, s) {
-                        s = entry;
-                    }
-                }
-                self.add_car(r, s, v)?;
-            }
-            InitialCars::Random => {
-                let mut placed: Vec<Vec2> = Vec::new();
-                for _ in 0..self.scenario.max_cars {
-                    if !self.rng.random_bool(self.scenario.car_birth) {
-                        continue;
-                    }
-                    let routes = &self.map.car_routes;
-                    let r = routes[self.rng.random_range(0..routes.len())];
-                    let route = &self.map.routes[r];
-                    let steps = ((route.window_exit_s - route.window_entry_s) / 0.5).floor() as u32;
-                    let s =
-                        route.window_entry_s + 0.5 * f64::from(self.rng.random_range(0..=steps));
-                    let (lo, hi) = self.scenario.birth_speeds;
-                    let v = f64::from(self.rng.random_range(lo..=hi));
-                    if self.has_room(r, s, &placed) && self.add_car(r, s, v)? {
-                        placed.push(self.map.routes[r].pose(s).0);
-                    }
-                }
-            }
-        }
-        match self.scenario.obstacles {
-            ObstacleSpec::None => {}
-            ObstacleSpec::OnCarSide => {
-                if self.scene.obstacles.is_empty() {
-                    return Err(Error::InvalidArgument(format!(
-                        "scenario {}: a building on the car's side needs exactly one initial car",
-                        self.scenario.name
-                    )));
-                }
-            }
-            ObstacleSpec::Random => match self.rng.random_range(0..3u32) {
-                0 => {}
-                1 => self.place_building(Side::West)?,
-                _ => self.place_building(Side::East)?,
-            },
-        }
-        match self.scenario.initial_pedestrians {
-            InitialPedestrians::None => {}
-            InitialPedestrians::One => self.spawn_pedestrian(true)?,
-            InitialPedestrians::Random => {
-                for _ in 0..self.scenario.max_pedestrians {
-                    if self.rng.random_bool(self.scenario.pedestrian_birth) {
-                        self.spawn_pedestrian(true)?;
-                    }
-                }
-            }
-        }
         Ok(())
     }
 
@@ -669,6 +537,7 @@ impl SumoWorld {
         }
         let in_sumo = |id: &str| st.vehicles.iter().any(|(v, _)| v == id);
         // Cars that SUMO refused to insert are forgotten, and so are cars that left.
+        self.placed.clear();
         for vid in std::mem::take(&mut self.pending) {
             if !in_sumo(&vid) {
                 self.stats.insert_failures += 1;
@@ -819,16 +688,7 @@ impl SumoWorld {
             self.stats.control_time += t.elapsed();
             self.commanded = v;
         }
-        if self.scene.cars.len() < self.scenario.max_cars
-            && self.rng.random_bool(self.scenario.car_birth)
-        {
-            self.spawn_car_at_entry()?;
-        }
-        if self.scene.pedestrians.len() < self.scenario.max_pedestrians
-            && self.rng.random_bool(self.scenario.pedestrian_birth)
-        {
-            self.spawn_pedestrian(false)?;
-        }
+        spawn::births(self)?;
         self.sumo_step()?;
         self.scene.step += 1;
         self.evaluate_outcome()
@@ -878,6 +738,7 @@ impl World for SumoWorld {
         self.commanded = -1.0;
         self.persons.clear();
         self.pending.clear();
+        self.placed.clear();
         self.scene = Scene {
             step: 0,
             ego: Self::ego_state(&map, self.ego_s0),
@@ -889,7 +750,7 @@ impl World for SumoWorld {
         let first_lane_pos = ego.stop_line_s - ego.lane_start[0];
         self.sumo
             .vehicle_add("ego", &ego.id, "ego", first_lane_pos, 0.0)?;
-        self.initial_scene()?;
+        spawn::initial_scene(self)?;
         self.sumo_step()?;
         self.sumo.vehicle_take_control("ego")?;
         self.scene.step = 0;
@@ -956,5 +817,43 @@ mod ends_tests {
             .map(|e| [e[0].edge.as_str(), e[1].edge.as_str()])
             .collect();
         assert_eq!(names, vec![["C2E", "E2C"], ["C2S", "S2C"], ["C2W", "W2C"]]);
+    }
+}
+
+impl Populate for SumoWorld {
+    fn rng(&mut self) -> &mut ChaCha8Rng {
+        &mut self.rng
+    }
+
+    fn shared_map(&self) -> Arc<Map> {
+        self.map.clone()
+    }
+
+    fn params(&self) -> &Params {
+        &self.params
+    }
+
+    fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    fn truth(&self) -> &Scene {
+        &self.scene
+    }
+
+    fn pending_cars(&self) -> &[Vec2] {
+        &self.placed
+    }
+
+    fn add_car(&mut self, route: RouteId, s: f64, v: f64) -> Result<bool> {
+        SumoWorld::add_car(self, route, s, v)
+    }
+
+    fn add_pedestrian(&mut self, draw: PedestrianDraw, anywhere: bool) -> Result<()> {
+        self.add_person(draw, anywhere)
+    }
+
+    fn add_obstacle(&mut self, obstacle: crate::scene::Obstacle) {
+        self.scene.obstacles.push(obstacle);
     }
 }
