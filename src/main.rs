@@ -408,6 +408,14 @@ enum Command {
         #[command(flatten)]
         map: MapArgs,
     },
+    /// Print the table of one or more evaluation files (`eval --out`, mirror or SUMO), in
+    /// order; --out writes their records as one file.
+    Table {
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Print what the map derived from the network: routes, priorities, conflicts, crossings.
     Map {
         #[command(flatten)]
@@ -987,6 +995,25 @@ fn run(cli: Cli) -> Result<()> {
                 source: e,
             })?;
             println!("wrote {}", out.display());
+            Ok(())
+        }
+        Command::Table { files, out } => {
+            let mut records: Vec<EvalRecord> = Vec::new();
+            for f in &files {
+                let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
+                let recs: Vec<EvalRecord> = serde_json::from_str(&text).map_err(|e| {
+                    Error::InvalidArgument(format!(
+                        "{} is not an evaluation file (a JSON array written by safeturn eval --out): {e}",
+                        f.display()
+                    ))
+                })?;
+                records.extend(recs);
+            }
+            print!("{}", eval::format_table(&records));
+            if let Some(p) = &out {
+                eval::write_json_atomic(p, &records)?;
+                println!("wrote {}", p.display());
+            }
             Ok(())
         }
         Command::Map { map } => {

@@ -270,3 +270,49 @@ fn train_writes_a_model_that_eval_loads() {
         "{stderr}"
     );
 }
+
+#[test]
+fn table_merges_evaluation_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.json"), dir.path().join("b.json"));
+    for (scn, out) in [("a", &a), ("c", &b)] {
+        let (ok, _, stderr) = safeturn(&[
+            "eval",
+            "--scenario",
+            scn,
+            "--episodes",
+            "20",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{stderr}");
+    }
+    let merged = dir.path().join("ab.json");
+    let (ok, stdout, stderr) = safeturn(&[
+        "table",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    let rows: Vec<&str> = stdout
+        .lines()
+        .filter(|l| l.contains("rule-based"))
+        .collect();
+    assert_eq!(rows.len(), 2, "{stdout}");
+    assert!(
+        rows[0].starts_with('a') && rows[1].starts_with('c'),
+        "{stdout}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&merged).unwrap()).unwrap();
+    assert_eq!(v.as_array().unwrap().len(), 2);
+    let bad = dir.path().join("a.episodes.jsonl");
+    let (ok, _, stderr) = safeturn(&["table", bad.to_str().unwrap()]);
+    assert!(
+        !ok && stderr.contains("is not an evaluation file"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"));
+}
