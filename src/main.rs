@@ -2064,7 +2064,31 @@ impl TraceWriter {
         } else {
             f(accel)
         };
-        let err = |e: csv::Error| Error::Other(format!("{}: {e}", self.path.display()));
+        let path = self.path.clone();
+        let w = &mut self.w;
+        let mut row = |kind: &str,
+                       id: safeturn::scene::EntityId,
+                       pos: safeturn::geometry::Vec2,
+                       heading: f64,
+                       speed: f64,
+                       along: &str,
+                       s: &str,
+                       accel: &str| {
+            w.write_record([
+                step.as_str(),
+                &t,
+                kind,
+                &id.to_string(),
+                &f(pos.x),
+                &f(pos.y),
+                &f(heading),
+                &f(speed),
+                along,
+                s,
+                accel,
+            ])
+            .map_err(|e| Error::Other(format!("{}: {e}", path.display())))
+        };
         let (car_kind, ped_kind) = if observed {
             ("obs_car", "obs_pedestrian")
         } else {
@@ -2072,62 +2096,29 @@ impl TraceWriter {
         };
         let e = &scene.ego;
         if !observed {
-            self.w
-                .write_record([
-                    &step,
-                    &t,
-                    "ego",
-                    "0",
-                    &f(e.pos.x),
-                    &f(e.pos.y),
-                    &f(e.heading),
-                    &f(e.speed),
-                    &map.ego().id,
-                    &f(e.s),
-                    &a,
-                ])
-                .map_err(err)?;
+            row(
+                "ego",
+                0,
+                e.pos,
+                e.heading,
+                e.speed,
+                &map.ego().id,
+                &f(e.s),
+                &a,
+            )?;
         }
         for c in &scene.cars {
             let (route, s) = c
                 .route
                 .map(|(r, s)| (map.routes[r].id.clone(), f(s)))
                 .unwrap_or_default();
-            self.w
-                .write_record([
-                    &step,
-                    &t,
-                    car_kind,
-                    &c.id.to_string(),
-                    &f(c.pos.x),
-                    &f(c.pos.y),
-                    &f(c.heading),
-                    &f(c.speed),
-                    &route,
-                    &s,
-                    "",
-                ])
-                .map_err(|e| Error::Other(e.to_string()))?;
+            row(car_kind, c.id, c.pos, c.heading, c.speed, &route, &s, "")?;
         }
         for p in &scene.pedestrians {
             let (cr, s) =
                 p.on.map(|o| (map.crossings[o.crossing].id.clone(), f(o.s)))
                     .unwrap_or_default();
-            self.w
-                .write_record([
-                    &step,
-                    &t,
-                    ped_kind,
-                    &p.id.to_string(),
-                    &f(p.pos.x),
-                    &f(p.pos.y),
-                    &f(p.heading),
-                    &f(p.speed),
-                    &cr,
-                    &s,
-                    "",
-                ])
-                .map_err(|e| Error::Other(e.to_string()))?;
+            row(ped_kind, p.id, p.pos, p.heading, p.speed, &cr, &s, "")?;
         }
         Ok(())
     }
