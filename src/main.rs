@@ -414,6 +414,15 @@ enum Command {
         /// Worker threads (default: all cores). Results do not depend on it.
         #[arg(long)]
         threads: Option<usize>,
+        /// Train the joint car + pedestrian model (one network per member, 21 inputs, 12
+        /// outputs) instead of per-entity trackers. It is measured by track-eval
+        /// --joint-models, not usable as --updater.
+        #[arg(long)]
+        joint: bool,
+        /// Kinds of per-entity trackers to train, comma-separated (car, pedestrian). A file
+        /// with one kind is for study (track-eval --nets), not for the updater.
+        #[arg(long, default_value = "car,pedestrian")]
+        kinds: String,
         #[arg(long, default_value_os_t = default_models())]
         out: PathBuf,
         #[command(flatten)]
@@ -439,6 +448,16 @@ enum Command {
         /// bookkeeping).
         #[arg(long)]
         no_gate: bool,
+        /// Also score the joint car + pedestrian model in this directory (train-belief
+        /// --joint), as the row "joint": car slot = the trajectory's car, pedestrian slot = its
+        /// pedestrian.
+        #[arg(long)]
+        joint_models: Option<PathBuf>,
+        /// Instead of the updaters, score the networks of these model directories
+        /// (comma-separated) without the bookkeeping: members' mean prediction against the
+        /// truth, per kind.
+        #[arg(long, value_delimiter = ',')]
+        nets: Vec<PathBuf>,
         /// JSON output.
         #[arg(long)]
         out: Option<PathBuf>,
@@ -976,10 +995,12 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             sensor,
             threads,
+            joint,
+            kinds,
             out,
             map,
         } => {
-            use safeturn::belief::{dataset, ensemble::EnsembleModel, train};
+            use safeturn::belief::{dataset, encode::Variant, ensemble::EnsembleModel, train};
             let spec = dataset::parse_sensor(&sensor)?;
             let map = Arc::new(map.load(&params)?);
             let cfg = train::TrainConfig {
@@ -1000,6 +1021,12 @@ fn run(cli: Cli) -> Result<()> {
                     sensor: spec,
                 },
                 sensor_name: sensor.clone(),
+                variant: if joint {
+                    Variant::Joint
+                } else {
+                    Variant::PerEntity
+                },
+                kinds: train::parse_kinds(&kinds)?,
             };
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads.unwrap_or(0))
@@ -1029,10 +1056,12 @@ fn run(cli: Cli) -> Result<()> {
                 )));
             }
             println!(
-                "wrote {} ({} + {} networks, {} parameters each, checksum {}), reload bit-identical; {:.0} s",
+                "wrote {} ({} variant: {} car + {} pedestrian + {} joint networks, {} parameters each, checksum {}), reload bit-identical; {:.0} s",
                 path.display(),
+                model.meta.variant.name(),
                 model.car.len(),
                 model.ped.len(),
+                model.joint.len(),
                 model.meta.shape.len(),
                 model.meta.checksum,
                 model.meta.train_seconds
@@ -1053,10 +1082,12 @@ fn run(cli: Cli) -> Result<()> {
             sensor,
             steps,
             no_gate,
+            joint_models,
+            nets,
             out,
             map,
         } => {
-            use safeturn::belief::{dataset, tracking};
+            use safeturn::belief::{dataset, encode::Variant, ensemble, tracking};
             let spec = dataset::parse_sensor(&sensor)?;
             let map = Arc::new(map.load(&params)?);
             let kinds = UpdaterKind::parse_list(&updater)?;
@@ -1068,6 +1099,31 @@ fn run(cli: Cli) -> Result<()> {
                 sensor: spec,
             };
             let episodes = dataset::simulate_many(&map, &params, &cfg, 0..trajectories as u64)?;
+            if !nets.is_empty() {
+                let mut rows = Vec::new();
+                for dir in &nets {
+                    let m = ensemble::EnsembleModel::load(dir)?;
+                    rows.extend(tracking::evaluate_nets(
+                        &map,
+                        &episodes,
+                        &m,
+                        &dir.display().to_string(),
+                    ));
+                }
+                println!(
+                    "network level, {trajectories} held-out trajectories (seed {seed}, sensor {sensor})"
+                );
+                print!("{}", tracking::net_table(&rows));
+                if let Some(p) = &out {
+                    eval::write_json_atomic(p, &rows)?;
+                    println!("wrote {}", p.display());
+                }
+                return Ok(());
+            }
+            let joint = joint_models
+                .as_ref()
+                .map(|d| ensemble::EnsembleModel::load_variant(d, Variant::Joint).map(Arc::new))
+                .transpose()?;
             let specs = kinds
                 .into_iter()
                 .map(|k| {
@@ -1078,10 +1134,21 @@ fn run(cli: Cli) -> Result<()> {
                 })
                 .collect::<Result<Vec<_>>>()?;
             use rayon::prelude::*;
-            let rows = specs
+            let mut rows = specs
                 .par_iter()
                 .map(|s| tracking::evaluate(&map, &episodes, s, &spec, seed))
                 .collect::<Result<Vec<_>>>()?;
+            if let Some(m) = joint {
+                let mut u = ensemble::JointUpdater::new(m)?;
+                u.visibility_gate = !no_gate;
+                rows.push(tracking::evaluate_updater(
+                    &map,
+                    &episodes,
+                    "joint",
+                    Box::new(u),
+                    seed,
+                ));
+            }
             println!(
                 "{} held-out trajectories (seed {seed}, sensor {sensor}), {} steps",
                 trajectories,

@@ -3,7 +3,8 @@
 
 use std::sync::Arc;
 
-use safeturn::belief::dataset::{self, DataConfig, Episode};
+use safeturn::belief::dataset::{self, DataConfig, Episode, Kind};
+use safeturn::belief::encode::Variant;
 use safeturn::belief::ensemble::EnsembleModel;
 use safeturn::belief::train::{TrainConfig, train};
 use safeturn::belief::{Belief, BeliefUpdater, PRESENCE_THRESHOLD, UpdaterKind, UpdaterSpec};
@@ -47,6 +48,8 @@ fn tiny_config() -> TrainConfig {
             sensor: SensorSpec::EVALUATION,
         },
         sensor_name: "evaluation".into(),
+        variant: Variant::PerEntity,
+        kinds: vec![Kind::Car, Kind::Pedestrian],
     }
 }
 

@@ -22,7 +22,7 @@ use std::sync::Arc;
 use rand::RngExt;
 use rayon::prelude::*;
 
-use super::encode::{Encoder, INPUTS, Kin, OUTPUTS};
+use super::encode::{Encoder, Kin, inputs_for, outputs_for};
 use crate::error::Result;
 use crate::map::Map;
 use crate::params::Params;
@@ -201,27 +201,50 @@ pub enum Kind {
 /// The training sequence of one entity slot of an episode: the slot's detection (the true
 /// entity or a phantom of that kind) as input, the true entity as target.
 pub fn sequence(enc: &Encoder, ep: &Episode, kind: Kind) -> Sequence<f32> {
+    sequence_slots(enc, ep, &[kind])
+}
+
+/// The training sequence of a network with one entity slot per entry of `slots` (the joint
+/// model: `[Car, Pedestrian]`): per slot, the first detection of that kind (the true entity
+/// or a phantom) as input and the first true entity of that kind as target, masked per slot.
+pub fn sequence_slots(enc: &Encoder, ep: &Episode, slots: &[Kind]) -> Sequence<f32> {
     let n = ep.truths.len();
+    let (ni, no, ns) = (
+        inputs_for(slots.len()),
+        outputs_for(slots.len()),
+        slots.len(),
+    );
     let mut s = Sequence {
-        inputs: Vec::with_capacity(n * INPUTS),
-        targets: Vec::with_capacity(n * OUTPUTS),
-        present: Vec::with_capacity(n),
+        inputs: vec![0.0; n * ni],
+        targets: vec![0.0; n * no],
+        present: Vec::with_capacity(n * ns),
+        slots: ns,
     };
-    for (truth, obs) in ep.truths.iter().zip(&ep.observations) {
-        let (seen, real) = match kind {
-            Kind::Car => (
-                obs.scene.cars.first().map(car_kin),
-                truth.cars.first().map(car_kin),
-            ),
-            Kind::Pedestrian => (
-                obs.scene.pedestrians.first().map(ped_kin),
-                truth.pedestrians.first().map(ped_kin),
-            ),
-        };
-        s.inputs
-            .extend_from_slice(&enc.input(&truth.ego, seen, truth.obstacles.first()));
-        s.targets.extend_from_slice(&enc.target(real));
-        s.present.push(real.is_some());
+    let mut seen = Vec::with_capacity(ns);
+    let mut real = Vec::with_capacity(ns);
+    for (t, (truth, obs)) in ep.truths.iter().zip(&ep.observations).enumerate() {
+        seen.clear();
+        real.clear();
+        for kind in slots {
+            match kind {
+                Kind::Car => {
+                    seen.push(obs.scene.cars.first().map(car_kin));
+                    real.push(truth.cars.first().map(car_kin));
+                }
+                Kind::Pedestrian => {
+                    seen.push(obs.scene.pedestrians.first().map(ped_kin));
+                    real.push(truth.pedestrians.first().map(ped_kin));
+                }
+            }
+        }
+        enc.input_slots(
+            &truth.ego,
+            &seen,
+            truth.obstacles.first(),
+            &mut s.inputs[t * ni..(t + 1) * ni],
+        );
+        enc.target_slots(&real, &mut s.targets[t * no..(t + 1) * no]);
+        s.present.extend(real.iter().map(Option::is_some));
     }
     s
 }

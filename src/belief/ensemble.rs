@@ -29,7 +29,9 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use super::dataset::{Kind, car_kin, ped_kin};
-use super::encode::{Encoder, INPUTS, OUTPUTS};
+use super::encode::{
+    Encoder, INPUTS, JOINT_INPUTS, JOINT_OUTPUTS, Kin, OUTPUTS, SLOT_OUTPUTS, Variant,
+};
 use super::{Belief, BeliefUpdater, PRESENCE_THRESHOLD, Track};
 use crate::error::{Error, Result};
 use crate::map::Map;
@@ -37,8 +39,12 @@ use crate::rnn::{Lstm, Scratch, Shape, State};
 use crate::scene::{Car, EntityId, OnCrossing, Pedestrian};
 use crate::sensor::Observation;
 
-/// File format version of `ensemble.bin`.
+/// File format version of `ensemble.bin` for per-entity models of both kinds (the header has
+/// no `variant` or `kinds` field; these files are unchanged from the first format).
 pub const FORMAT_VERSION: u32 = 1;
+/// File format version of models with a `variant` (joint) or `kinds` (one kind only) header
+/// field. This build reads both versions; older builds refuse version 2 by its number.
+pub const FORMAT_VERSION_VARIANT: u32 = 2;
 const MAGIC: &[u8; 8] = b"STBELIEF";
 
 /// Ids of the hidden-entity trackers: cars from here, pedestrians from `HIDDEN_PED_ID`.
@@ -76,14 +82,45 @@ pub struct EnsembleMeta {
     pub train_seconds: f64,
     /// FNV-1a of the little-endian f32 weights, car members first.
     pub checksum: String,
+    /// Per-entity trackers (default, and all version-1 files) or the joint model.
+    #[serde(default, skip_serializing_if = "is_per_entity")]
+    pub variant: Variant,
+    /// Kinds trained (per-entity variant; a one-kind file cannot serve as the updater).
+    #[serde(default = "both_kinds", skip_serializing_if = "is_both_kinds")]
+    pub kinds: Vec<String>,
 }
 
-/// Five car networks and five pedestrian networks.
+fn is_per_entity(v: &Variant) -> bool {
+    *v == Variant::PerEntity
+}
+
+pub fn both_kinds() -> Vec<String> {
+    vec!["car".into(), "pedestrian".into()]
+}
+
+fn is_both_kinds(k: &[String]) -> bool {
+    k == both_kinds().as_slice()
+}
+
+impl EnsembleMeta {
+    /// The file format version this header needs.
+    pub fn needed_version(&self) -> u32 {
+        if is_per_entity(&self.variant) && is_both_kinds(&self.kinds) {
+            FORMAT_VERSION
+        } else {
+            FORMAT_VERSION_VARIANT
+        }
+    }
+}
+
+/// Per-entity variant: five car networks and five pedestrian networks (`joint` empty).
+/// Joint variant: five car + pedestrian networks in `joint` (`car`, `ped` empty).
 #[derive(Debug, Clone, PartialEq)]
 pub struct EnsembleModel {
     pub meta: EnsembleMeta,
     pub car: Vec<Lstm<f32>>,
     pub ped: Vec<Lstm<f32>>,
+    pub joint: Vec<Lstm<f32>>,
 }
 
 fn weight_bytes(nets: &[&Lstm<f32>]) -> Vec<u8> {
@@ -121,11 +158,47 @@ impl EnsembleModel {
         };
         bits(&self.car, &other.car)
             && bits(&self.ped, &other.ped)
+            && bits(&self.joint, &other.joint)
             && self.meta.checksum == other.meta.checksum
     }
 
     fn all(&self) -> Vec<&Lstm<f32>> {
-        self.car.iter().chain(&self.ped).collect()
+        self.car
+            .iter()
+            .chain(&self.ped)
+            .chain(&self.joint)
+            .collect()
+    }
+
+    /// Loads `dir` and checks that it holds a model of `variant` with both kinds, so that it
+    /// can serve as that variant's updater.
+    pub fn load_variant(dir: &Path, variant: Variant) -> Result<Self> {
+        let m = Self::load(dir)?;
+        let path = if dir.is_dir() {
+            dir.join(Self::FILE)
+        } else {
+            dir.to_path_buf()
+        };
+        if m.meta.variant != variant {
+            let how = match variant {
+                Variant::PerEntity => "safeturn train-belief",
+                Variant::Joint => "safeturn train-belief --joint",
+            };
+            return Err(Error::Other(format!(
+                "{}: a {} belief model, but a {} model is needed (train one with {how})",
+                path.display(),
+                m.meta.variant.name(),
+                variant.name()
+            )));
+        }
+        if !is_both_kinds(&m.meta.kinds) {
+            return Err(Error::Other(format!(
+                "{}: only {} networks; the updater needs car and pedestrian networks (retrain with safeturn train-belief without --kinds)",
+                path.display(),
+                m.meta.kinds.join(", ")
+            )));
+        }
+        Ok(m)
     }
 
     pub fn checksum(&self) -> String {
@@ -141,6 +214,7 @@ impl EnsembleModel {
         };
         std::fs::create_dir_all(dir).map_err(werr(dir))?;
         self.meta.checksum = self.checksum();
+        self.meta.version = self.meta.needed_version();
         // Short decimals, so that the header survives a JSON round trip exactly.
         let round = |x: f64| {
             if x.is_finite() && x != 0.0 {
@@ -158,7 +232,7 @@ impl EnsembleModel {
         let path = dir.join(Self::FILE);
         let mut f = std::fs::File::create(&path).map_err(werr(&path))?;
         f.write_all(MAGIC).map_err(werr(&path))?;
-        f.write_all(&FORMAT_VERSION.to_le_bytes())
+        f.write_all(&self.meta.version.to_le_bytes())
             .map_err(werr(&path))?;
         f.write_all(&(header.len() as u64).to_le_bytes())
             .map_err(werr(&path))?;
@@ -199,9 +273,9 @@ impl EnsembleModel {
             return Err(bad("not a belief ensemble file".into()));
         }
         let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-        if version != FORMAT_VERSION {
+        if version != FORMAT_VERSION && version != FORMAT_VERSION_VARIANT {
             return Err(bad(format!(
-                "format version {version}, this build reads {FORMAT_VERSION}"
+                "format version {version}, this build reads {FORMAT_VERSION} and {FORMAT_VERSION_VARIANT}"
             )));
         }
         let hlen = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
@@ -210,18 +284,44 @@ impl EnsembleModel {
         }
         let meta: EnsembleMeta = serde_json::from_slice(&bytes[20..20 + hlen])
             .map_err(|e| bad(format!("bad header: {e}")))?;
-        let s = meta.shape;
-        if s.inputs != INPUTS || s.outputs != OUTPUTS {
+        if meta.version != version || meta.needed_version() != version {
             return Err(bad(format!(
-                "networks have {} inputs and {} outputs, the encoder needs {INPUTS} and {OUTPUTS}",
-                s.inputs, s.outputs
+                "header says version {} and variant {} (kinds {}), the file is version {version}",
+                meta.version,
+                meta.variant.name(),
+                meta.kinds.join(", ")
+            )));
+        }
+        let s = meta.shape;
+        let (ni, no) = match meta.variant {
+            Variant::PerEntity => (INPUTS, OUTPUTS),
+            Variant::Joint => (JOINT_INPUTS, JOINT_OUTPUTS),
+        };
+        if s.inputs != ni || s.outputs != no {
+            return Err(bad(format!(
+                "{} networks have {} inputs and {} outputs, the encoder needs {ni} and {no}",
+                meta.variant.name(),
+                s.inputs,
+                s.outputs
             )));
         }
         if meta.members == 0 || s.hidden == 0 || s.dense == 0 {
             return Err(bad("empty networks".into()));
         }
+        let has = |k: &str| meta.kinds.iter().any(|x| x == k);
+        let unknown = meta.kinds.iter().any(|k| k != "car" && k != "pedestrian");
+        if meta.kinds.is_empty()
+            || unknown
+            || (meta.variant == Variant::Joint && !is_both_kinds(&meta.kinds))
+        {
+            return Err(bad(format!("bad kinds {:?}", meta.kinds)));
+        }
+        let nets_per_member = match meta.variant {
+            Variant::PerEntity => usize::from(has("car")) + usize::from(has("pedestrian")),
+            Variant::Joint => 1,
+        };
         let weights = &bytes[20 + hlen..];
-        let want = 2 * meta.members * s.len() * 4;
+        let want = nets_per_member * meta.members * s.len() * 4;
         if weights.len() != want {
             return Err(bad(format!(
                 "{} weight bytes, the header's shapes need {want}",
@@ -246,9 +346,51 @@ impl EnsembleModel {
             shape: s,
             params: c.to_vec(),
         });
-        let car: Vec<_> = nets.by_ref().take(meta.members).collect();
-        let ped: Vec<_> = nets.collect();
-        Ok(EnsembleModel { meta, car, ped })
+        let (mut car, mut ped, mut joint) = (Vec::new(), Vec::new(), Vec::new());
+        match meta.variant {
+            Variant::PerEntity => {
+                if has("car") {
+                    car = nets.by_ref().take(meta.members).collect();
+                }
+                if has("pedestrian") {
+                    ped = nets.collect();
+                }
+            }
+            Variant::Joint => joint = nets.collect(),
+        }
+        Ok(EnsembleModel {
+            meta,
+            car,
+            ped,
+            joint,
+        })
+    }
+}
+
+/// A car hypothesis from a decoded network output.
+fn car_hyp(id: EntityId, k: &Kin) -> Car {
+    Car {
+        id,
+        pos: k.pos,
+        heading: k.heading,
+        speed: k.speed,
+        route: None,
+    }
+}
+
+/// A pedestrian hypothesis from a decoded network output, matched to a crossing.
+fn ped_hyp(map: &Map, id: EntityId, k: &Kin) -> Pedestrian {
+    Pedestrian {
+        id,
+        pos: k.pos,
+        heading: k.heading,
+        speed: k.speed,
+        on: map.match_crossing(k.pos, k.heading).map(|m| OnCrossing {
+            crossing: m.crossing,
+            s: m.s,
+            t: m.t,
+            dir: m.dir,
+        }),
     }
 }
 
@@ -432,13 +574,7 @@ impl BeliefUpdater for EnsembleUpdater {
                         .iter()
                         .map(|y| {
                             let (k, p) = enc.decode(y);
-                            (p > thr && !in_view(hid, k.pos)).then_some(Car {
-                                id: t.id,
-                                pos: k.pos,
-                                heading: k.heading,
-                                speed: k.speed,
-                                route: None,
-                            })
+                            (p > thr && !in_view(hid, k.pos)).then(|| car_hyp(t.id, &k))
                         })
                         .collect();
                     if lost_gone(t, &hyps, gate) {
@@ -458,18 +594,7 @@ impl BeliefUpdater for EnsembleUpdater {
                         .iter()
                         .map(|y| {
                             let (k, p) = enc.decode(y);
-                            (p > thr && !in_view(hid, k.pos)).then(|| Pedestrian {
-                                id: t.id,
-                                pos: k.pos,
-                                heading: k.heading,
-                                speed: k.speed,
-                                on: map.match_crossing(k.pos, k.heading).map(|m| OnCrossing {
-                                    crossing: m.crossing,
-                                    s: m.s,
-                                    t: m.t,
-                                    dir: m.dir,
-                                }),
-                            })
+                            (p > thr && !in_view(hid, k.pos)).then(|| ped_hyp(map, t.id, &k))
                         })
                         .collect();
                     if lost_gone(t, &hyps, gate) {
@@ -489,6 +614,150 @@ impl BeliefUpdater for EnsembleUpdater {
             self.trackers
                 .retain(|t| !drop.iter().any(|&(id, k)| t.id == id && t.kind == k));
         }
+        self.belief = Belief::from_tracks(
+            map,
+            scene.step,
+            scene.ego,
+            scene.obstacles.clone(),
+            cars,
+            peds,
+            thr,
+        );
+    }
+
+    fn belief(&self) -> &Belief {
+        &self.belief
+    }
+}
+
+/// The joint car + pedestrian model as an updater, for scenes with at most one car and one
+/// pedestrian (the held-out trajectories of `track-eval`): the car slot is fed the first
+/// detected car, the pedestrian slot the first detected pedestrian, as in training. There is no
+/// assignment of ids to slots, so it cannot serve scenes with several cars; it is therefore not
+/// an `--updater` of `eval` or `run`.
+///
+/// Each slot gives one track: its id is the id last detected in that slot (or the hidden-entity
+/// id before any detection), its presence the members' mean, member k's hypothesis its decoded
+/// state when its presence exceeds the threshold. With the visibility gate, a slot's hypotheses
+/// in plain sight of the ego are dropped after [`LOST_GATE_MISSES`] consecutive misses (the
+/// rule for the per-entity updater's lost tracks).
+pub struct JointUpdater {
+    model: Arc<EnsembleModel>,
+    threshold: f64,
+    pub visibility_gate: bool,
+    states: Vec<State<f32>>,
+    outputs: Vec<[f32; JOINT_OUTPUTS]>,
+    ids: [Option<EntityId>; 2],
+    misses: [u32; 2],
+    scratch: Scratch<f32>,
+    belief: Belief,
+}
+
+impl JointUpdater {
+    /// Fails unless `model` is a joint model.
+    pub fn new(model: Arc<EnsembleModel>) -> Result<Self> {
+        if model.meta.variant != Variant::Joint || model.joint.is_empty() {
+            return Err(Error::InvalidArgument(format!(
+                "the joint updater needs a joint model (safeturn train-belief --joint), got a {} model",
+                model.meta.variant.name()
+            )));
+        }
+        let states = model.joint.iter().map(Lstm::zero_state).collect();
+        let outputs = vec![[0.0; JOINT_OUTPUTS]; model.joint.len()];
+        Ok(JointUpdater {
+            model,
+            threshold: PRESENCE_THRESHOLD,
+            visibility_gate: true,
+            states,
+            outputs,
+            ids: [None; 2],
+            misses: [0; 2],
+            scratch: Scratch::default(),
+            belief: Belief::empty(),
+        })
+    }
+}
+
+impl BeliefUpdater for JointUpdater {
+    fn name(&self) -> &'static str {
+        "joint"
+    }
+
+    fn reset(&mut self, _seed: u64) {
+        for (st, net) in self.states.iter_mut().zip(&self.model.joint) {
+            *st = net.zero_state();
+        }
+        self.ids = [None; 2];
+        self.misses = [0; 2];
+        self.belief = Belief::empty();
+    }
+
+    fn update(&mut self, map: &Map, observation: &Observation) {
+        let enc = Encoder::new(map);
+        let scene = &observation.scene;
+        let car = scene.cars.first();
+        let ped = scene.pedestrians.first();
+        let seen = [car.map(car_kin), ped.map(ped_kin)];
+        for (j, id) in [car.map(|c| c.id), ped.map(|p| p.id)]
+            .into_iter()
+            .enumerate()
+        {
+            if id.is_some() {
+                self.ids[j] = id;
+                self.misses[j] = 0;
+            } else {
+                self.misses[j] = self.misses[j].saturating_add(1);
+            }
+        }
+        let mut x = [0f32; JOINT_INPUTS];
+        enc.input_slots(&scene.ego, &seen, scene.obstacles.first(), &mut x);
+        for (k, net) in self.model.joint.iter().enumerate() {
+            net.step(
+                &x,
+                &mut self.states[k],
+                &mut self.scratch,
+                &mut self.outputs[k],
+            );
+        }
+        let thr = self.threshold;
+        let front = crate::sensor::ego_front(map, &scene.ego);
+        let n = self.outputs.len() as f64;
+        let slot = |j: usize| -> (f64, Vec<Option<Kin>>) {
+            let r = j * SLOT_OUTPUTS..(j + 1) * SLOT_OUTPUTS;
+            let gated = self.visibility_gate && self.misses[j] >= LOST_GATE_MISSES;
+            let mut sum = 0.0;
+            let hyps = self
+                .outputs
+                .iter()
+                .map(|y| {
+                    let (k, p) = enc.decode(&y[r.clone()]);
+                    sum += p;
+                    let in_view =
+                        gated && crate::sensor::line_of_sight(front, k.pos, &scene.obstacles);
+                    (p > thr && !in_view).then_some(k)
+                })
+                .collect();
+            (sum / n, hyps)
+        };
+        let (pc, hc) = slot(0);
+        let (pp, hp) = slot(1);
+        let car_id = self.ids[0].unwrap_or(HIDDEN_CAR_ID);
+        let ped_id = self.ids[1].unwrap_or(HIDDEN_PED_ID);
+        let cars = vec![Track {
+            id: car_id,
+            presence: pc,
+            hyps: hc.iter().map(|h| h.map(|k| car_hyp(car_id, &k))).collect(),
+            observed: self.misses[0] == 0,
+        }];
+        let peds = vec![Track {
+            id: ped_id,
+            presence: pp,
+            hyps: hp
+                .iter()
+                .map(|h| h.map(|k| ped_hyp(map, ped_id, &k)))
+                .collect(),
+            observed: self.misses[1] == 0,
+        }];
         self.belief = Belief::from_tracks(
             map,
             scene.step,

@@ -340,7 +340,10 @@ impl UpdaterSpec {
     pub fn load(kind: UpdaterKind, models: &std::path::Path) -> Result<Self> {
         let mut s = UpdaterSpec::from(kind);
         if kind.needs_model() {
-            s.ensemble = Some(Arc::new(ensemble::EnsembleModel::load(models)?));
+            s.ensemble = Some(Arc::new(ensemble::EnsembleModel::load_variant(
+                models,
+                encode::Variant::PerEntity,
+            )?));
         }
         Ok(s)
     }

@@ -112,7 +112,18 @@ pub fn evaluate(
     sensor: &SensorSpec,
     seed: u64,
 ) -> Result<TrackingRow> {
-    let mut upd: Box<dyn BeliefUpdater> = spec.build(sensor)?;
+    let upd: Box<dyn BeliefUpdater> = spec.build(sensor)?;
+    Ok(evaluate_updater(map, episodes, spec.name(), upd, seed))
+}
+
+/// Runs `upd` over `episodes` and scores it under the name `name`.
+pub fn evaluate_updater(
+    map: &Map,
+    episodes: &[Episode],
+    name: &str,
+    mut upd: Box<dyn BeliefUpdater>,
+    seed: u64,
+) -> TrackingRow {
     let (mut cv, mut co, mut pv, mut po) = (
         Acc::default(),
         Acc::default(),
@@ -202,8 +213,8 @@ pub fn evaluate(
         }
     }
     let n_scores = scores.len().max(1) as f64;
-    Ok(TrackingRow {
-        updater: spec.name().to_string(),
+    TrackingRow {
+        updater: name.to_string(),
         episodes: episodes.len(),
         steps,
         car_visible_rmse: cv.rmse(),
@@ -218,7 +229,7 @@ pub fn evaluate(
         presence_auc: auc(&mut scores),
         false_alarm_rate: alarms as f64 / negatives.max(1) as f64,
         update_us: 1e6 * wall / steps.max(1) as f64,
-    })
+    }
 }
 
 /// The Markdown table of tracking rows.
@@ -249,6 +260,160 @@ pub fn table(rows: &[TrackingRow]) -> String {
             r.presence_auc,
             100.0 * r.false_alarm_rate,
             r.update_us
+        ));
+    }
+    s
+}
+
+/// Network-level accuracy of one kind's networks of a model on held-out trajectories, without
+/// the updater's bookkeeping: each network is run over the training encoding of every episode
+/// (slot = the first detection of the kind, target = the first true entity of the kind), and
+/// at every step where the entity exists the members' mean predicted position is compared with
+/// the truth (visible / occluded from the ego's front). Presence: Brier score of the members'
+/// mean presence against "an entity of this kind is in the window".
+#[derive(Debug, Clone, Serialize)]
+pub struct NetRow {
+    pub model: String,
+    pub variant: String,
+    pub kind: String,
+    pub members: usize,
+    pub hidden: usize,
+    pub dense: usize,
+    pub params_per_net: usize,
+    pub trajectories: usize,
+    pub epochs: usize,
+    pub train_seconds: f64,
+    pub rmse_visible: f64,
+    pub rmse_occluded: f64,
+    /// Mean over members of each member's own RMSE (visible, occluded).
+    pub member_rmse_visible: f64,
+    pub member_rmse_occluded: f64,
+    pub brier: f64,
+    pub steps: u64,
+}
+
+/// [`NetRow`]s of every kind a model has (the joint model: car and pedestrian slots).
+pub fn evaluate_nets(
+    map: &Map,
+    episodes: &[Episode],
+    model: &super::ensemble::EnsembleModel,
+    name: &str,
+) -> Vec<NetRow> {
+    use super::dataset::{Kind, sequence_slots};
+    use super::encode::{Encoder, SLOT_OUTPUTS, Variant};
+    use crate::rnn::{Lstm, Scratch};
+    let enc = Encoder::new(map);
+    // (networks, their slots, the slot scored)
+    let mut cases: Vec<(&[Lstm<f32>], Vec<Kind>, usize, Kind)> = Vec::new();
+    match model.meta.variant {
+        Variant::PerEntity => {
+            if !model.car.is_empty() {
+                cases.push((&model.car, vec![Kind::Car], 0, Kind::Car));
+            }
+            if !model.ped.is_empty() {
+                cases.push((&model.ped, vec![Kind::Pedestrian], 0, Kind::Pedestrian));
+            }
+        }
+        Variant::Joint => {
+            let slots = vec![Kind::Car, Kind::Pedestrian];
+            cases.push((&model.joint, slots.clone(), 0, Kind::Car));
+            cases.push((&model.joint, slots, 1, Kind::Pedestrian));
+        }
+    }
+    let mut rows = Vec::new();
+    for (nets, slots, j, kind) in cases {
+        let k = nets.len();
+        let (mut vis, mut occ) = (Acc::default(), Acc::default());
+        let mut mem_vis = vec![Acc::default(); k];
+        let mut mem_occ = vec![Acc::default(); k];
+        let (mut brier, mut steps) = (0.0, 0u64);
+        let mut sc = Scratch::default();
+        let no = nets[0].shape.outputs;
+        let ni = nets[0].shape.inputs;
+        for ep in episodes {
+            let seq = sequence_slots(&enc, ep, &slots);
+            let mut states: Vec<_> = nets.iter().map(Lstm::zero_state).collect();
+            let mut y = vec![0f32; no];
+            for (t, truth) in ep.truths.iter().enumerate() {
+                let x = &seq.inputs[t * ni..(t + 1) * ni];
+                let mut pos = Vec2::new(0.0, 0.0);
+                let mut pres = 0.0;
+                let mut each = Vec::with_capacity(k);
+                for (m, net) in nets.iter().enumerate() {
+                    net.step(x, &mut states[m], &mut sc, &mut y);
+                    let (kin, p) = enc.decode(&y[j * SLOT_OUTPUTS..(j + 1) * SLOT_OUTPUTS]);
+                    pos = pos + kin.pos / k as f64;
+                    pres += p / k as f64;
+                    each.push(kin.pos);
+                }
+                let real = match kind {
+                    Kind::Car => truth.cars.first().map(|c| c.pos),
+                    Kind::Pedestrian => truth.pedestrians.first().map(|p| p.pos),
+                };
+                let y_true = if real.is_some() { 1.0 } else { 0.0 };
+                brier += (pres - y_true) * (pres - y_true);
+                steps += 1;
+                if let Some(rp) = real {
+                    let visible = line_of_sight(ego_front(map, &truth.ego), rp, &truth.obstacles);
+                    let (acc, mem) = if visible {
+                        (&mut vis, &mut mem_vis)
+                    } else {
+                        (&mut occ, &mut mem_occ)
+                    };
+                    acc.add(Some((pos - rp).norm()));
+                    for (a, p) in mem.iter_mut().zip(&each) {
+                        a.add(Some((*p - rp).norm()));
+                    }
+                }
+            }
+        }
+        let mean = |v: &[Acc]| v.iter().map(Acc::rmse).sum::<f64>() / v.len().max(1) as f64;
+        let m = &model.meta;
+        rows.push(NetRow {
+            model: name.to_string(),
+            variant: m.variant.name().to_string(),
+            kind: super::train::kind_name(kind).to_string(),
+            members: k,
+            hidden: m.shape.hidden,
+            dense: m.shape.dense,
+            params_per_net: m.shape.len(),
+            trajectories: m.trajectories,
+            epochs: m.epochs,
+            train_seconds: m.train_seconds,
+            rmse_visible: vis.rmse(),
+            rmse_occluded: occ.rmse(),
+            member_rmse_visible: mean(&mem_vis),
+            member_rmse_occluded: mean(&mem_occ),
+            brier: brier / steps.max(1) as f64,
+            steps,
+        });
+    }
+    rows
+}
+
+/// The Markdown table of network-level rows.
+pub fn net_table(rows: &[NetRow]) -> String {
+    let mut s = String::from(
+        "| model | variant | kind | members | H/D | params/net | traj/member | epochs | train s | RMSE visible (m) | RMSE occluded (m) | member RMSE vis / occ (m) | presence Brier |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {}/{} | {} | {} | {} | {:.0} | {:.2} | {:.2} | {:.2} / {:.2} | {:.4} |\n",
+            r.model,
+            r.variant,
+            r.kind,
+            r.members,
+            r.hidden,
+            r.dense,
+            r.params_per_net,
+            r.trajectories,
+            r.epochs,
+            r.train_seconds,
+            r.rmse_visible,
+            r.rmse_occluded,
+            r.member_rmse_visible,
+            r.member_rmse_occluded,
+            r.brier
         ));
     }
     s

@@ -3,6 +3,12 @@
 //! over each trajectory, Adam on minibatches of sequences, the masked loss of [`crate::rnn`].
 //! The ten networks train in parallel (one per rayon task); each is sequential and seeded, so
 //! the result does not depend on the number of threads.
+//!
+//! With [`Variant::Joint`] each member is one car + pedestrian network instead of two, trained
+//! on the same trajectories with the loss masked per slot. `kinds` restricts the per-entity
+//! variant to some kinds (for the scale study: one car member); such a file cannot serve as the
+//! updater. A network's seed depends only on the run seed, its member and its kind (or
+//! "joint"), so one car member trained alone equals member 0 of a full run.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -12,7 +18,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::dataset::{self, DataConfig, Kind};
-use super::encode::{Encoder, INPUTS, OUTPUTS};
+use super::encode::{Encoder, Variant};
 use super::ensemble::{EnsembleMeta, EnsembleModel, FORMAT_VERSION};
 use crate::error::{Error, Result};
 use crate::map::Map;
@@ -33,6 +39,40 @@ pub struct TrainConfig {
     pub seed: u64,
     pub data: DataConfig,
     pub sensor_name: String,
+    pub variant: Variant,
+    /// Kinds to train (per-entity variant); the joint variant needs both.
+    pub kinds: Vec<Kind>,
+}
+
+impl TrainConfig {
+    /// The networks of one member: the entity slots of each.
+    fn nets(&self) -> Vec<Vec<Kind>> {
+        match self.variant {
+            Variant::PerEntity => self.kinds.iter().map(|&k| vec![k]).collect(),
+            Variant::Joint => vec![vec![Kind::Car, Kind::Pedestrian]],
+        }
+    }
+}
+
+/// Parses a comma-separated list of kinds: car, pedestrian.
+pub fn parse_kinds(s: &str) -> Result<Vec<Kind>> {
+    let mut v = Vec::new();
+    for p in s.split(',').map(str::trim) {
+        let k = match p {
+            "car" => Kind::Car,
+            "pedestrian" | "ped" => Kind::Pedestrian,
+            _ => {
+                return Err(Error::InvalidArgument(format!(
+                    "unknown kind '{p}'; valid: car, pedestrian"
+                )));
+            }
+        };
+        if !v.contains(&k) {
+            v.push(k);
+        }
+    }
+    v.sort_by_key(|k| *k as u8);
+    Ok(v)
 }
 
 /// One point of the loss curve.
@@ -45,10 +85,17 @@ pub struct LossPoint {
     pub val_loss: f64,
 }
 
-fn kind_name(k: Kind) -> &'static str {
+pub fn kind_name(k: Kind) -> &'static str {
     match k {
         Kind::Car => "car",
         Kind::Pedestrian => "pedestrian",
+    }
+}
+
+fn net_name(slots: &[Kind]) -> &'static str {
+    match slots {
+        [k] => kind_name(*k),
+        _ => "joint",
     }
 }
 
@@ -84,6 +131,14 @@ pub fn train(
             "--batch must be at least 1 and --lr positive".into(),
         ));
     }
+    if cfg.kinds.is_empty()
+        || (cfg.variant == Variant::Joint && cfg.kinds != [Kind::Car, Kind::Pedestrian])
+    {
+        return Err(Error::InvalidArgument(
+            "--kinds must name at least one kind, and the joint model needs car and pedestrian"
+                .into(),
+        ));
+    }
     let start = Instant::now();
     let enc = Encoder::new(map);
     let n = cfg.trajectories as u64;
@@ -92,23 +147,24 @@ pub fn train(
     progress.set_message("simulating");
     let total = n * cfg.members as u64 + cfg.validation as u64;
     let episodes = dataset::simulate_many(map, params, &data, 0..total)?;
-    let seqs = |range: std::ops::Range<usize>, kind| -> Vec<Sequence<f32>> {
+    let seqs = |range: std::ops::Range<usize>, slots: &[Kind]| -> Vec<Sequence<f32>> {
         episodes[range]
             .iter()
-            .map(|e| dataset::sequence(&enc, e, kind))
+            .map(|e| dataset::sequence_slots(&enc, e, slots))
             .filter(|s| !s.is_empty())
             .collect()
     };
     let shape = Shape {
-        inputs: INPUTS,
+        inputs: cfg.variant.inputs(),
         hidden: cfg.hidden,
         dense: cfg.dense,
-        outputs: OUTPUTS,
+        outputs: cfg.variant.outputs(),
     };
     let vstart = cfg.members * cfg.trajectories;
-    let jobs: Vec<(Kind, usize)> = [Kind::Car, Kind::Pedestrian]
+    let jobs: Vec<(Vec<Kind>, usize)> = cfg
+        .nets()
         .into_iter()
-        .flat_map(|k| (0..cfg.members).map(move |m| (k, m)))
+        .flat_map(|k| (0..cfg.members).map(move |m| (k.clone(), m)))
         .collect();
     let per_epoch = cfg.trajectories as u64;
     progress.set_length(jobs.len() as u64 * cfg.epochs as u64 * per_epoch);
@@ -116,10 +172,16 @@ pub fn train(
     progress.set_message("training");
     let results: Vec<(Lstm<f32>, Vec<LossPoint>)> = jobs
         .par_iter()
-        .map(|&(kind, m)| {
-            let train = seqs(m * cfg.trajectories..(m + 1) * cfg.trajectories, kind);
-            let val = seqs(vstart..vstart + cfg.validation, kind);
-            let job_seed = splitmix64(cfg.seed ^ ((m as u64 + 1) << 8) ^ (kind as u64 + 1));
+        .map(|(slots, m)| {
+            let m = *m;
+            let train = seqs(m * cfg.trajectories..(m + 1) * cfg.trajectories, slots);
+            let val = seqs(vstart..vstart + cfg.validation, slots);
+            // Car 1, pedestrian 2 (as before the joint variant), joint 3.
+            let code = match slots.as_slice() {
+                [k] => *k as u64 + 1,
+                _ => 3,
+            };
+            let job_seed = splitmix64(cfg.seed ^ ((m as u64 + 1) << 8) ^ code);
             let mut r = rng(job_seed, Stream::Policy);
             let mut net: Lstm<f32> = Lstm::init(shape, &mut r);
             let mut adam = Adam::new(shape.len(), cfg.lr);
@@ -142,7 +204,7 @@ pub fn train(
                 }
                 progress.inc(per_epoch.saturating_sub(train.len() as u64));
                 curve.push(LossPoint {
-                    kind: kind_name(kind),
+                    kind: net_name(slots),
                     member: m,
                     epoch: epoch + 1,
                     train_loss: sum / train.len().max(1) as f64,
@@ -154,14 +216,16 @@ pub fn train(
         .collect();
     let mut car = Vec::new();
     let mut ped = Vec::new();
+    let mut joint = Vec::new();
     let mut curve = Vec::new();
     let mut val_loss = Vec::new();
-    for ((kind, _), (net, c)) in jobs.iter().zip(results) {
+    for ((slots, _), (net, c)) in jobs.iter().zip(results) {
         val_loss.push(c.last().map_or(f64::NAN, |p| p.val_loss));
         curve.extend(c);
-        match kind {
-            Kind::Car => car.push(net),
-            Kind::Pedestrian => ped.push(net),
+        match slots.as_slice() {
+            [Kind::Car] => car.push(net),
+            [Kind::Pedestrian] => ped.push(net),
+            _ => joint.push(net),
         }
     }
     let mut model = EnsembleModel {
@@ -181,11 +245,19 @@ pub fn train(
             val_loss,
             train_seconds: start.elapsed().as_secs_f64(),
             checksum: String::new(),
+            variant: cfg.variant,
+            kinds: cfg
+                .kinds
+                .iter()
+                .map(|&k| kind_name(k).to_string())
+                .collect(),
         },
         car,
         ped,
+        joint,
     };
     model.meta.checksum = model.checksum();
+    model.meta.version = model.meta.needed_version();
     Ok((model, curve))
 }
 
@@ -232,7 +304,7 @@ pub fn curve_svg(curve: &[LossPoint]) -> String {
         r#"<?xml version="1.0" encoding="UTF-8"?>
 <svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}">
 <rect width="{w}" height="{h}" fill="white"/>
-<text x="{ml}" y="18" font-size="13" font-family="sans-serif">belief ensemble loss (solid: validation, dashed: training; orange: car, purple: pedestrian)</text>
+<text x="{ml}" y="18" font-size="13" font-family="sans-serif">belief ensemble loss (solid: validation, dashed: training; orange: car, purple: pedestrian, green: joint)</text>
 "#
     );
     let mut d = lo;
@@ -263,7 +335,11 @@ pub fn curve_svg(curve: &[LossPoint]) -> String {
     let mut keys: Vec<(&str, usize)> = curve.iter().map(|p| (p.kind, p.member)).collect();
     keys.dedup();
     for (kind, m) in keys {
-        let color = if kind == "car" { "#f28e2b" } else { "#8c5aa5" };
+        let color = match kind {
+            "car" => "#f28e2b",
+            "pedestrian" => "#8c5aa5",
+            _ => "#3a923a",
+        };
         for (val, dash) in [(true, ""), (false, r#" stroke-dasharray="5 4""#)] {
             let pts: Vec<String> = curve
                 .iter()

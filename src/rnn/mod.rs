@@ -9,7 +9,10 @@
 //!
 //! Loss ([`masked_loss`]): per step, the mean squared error over the state outputs (all but the
 //! last), zeroed when the target entity is absent, plus the binary cross-entropy of the last
-//! output read as a presence logit; averaged over the steps of the sequence.
+//! output read as a presence logit; averaged over the steps of the sequence. A network with
+//! several entity slots ([`Sequence::slots`], the joint car + pedestrian model) has one such
+//! block of outputs per slot, each masked by its own entity's presence; the step's loss is the
+//! sum over the blocks ([`slot_loss`]).
 
 #![allow(clippy::needless_range_loop)] // index loops over parallel arrays read best here
 
@@ -262,18 +265,21 @@ fn head<R: Real>(s: &Shape, bl: &Blocks<'_, R>, h: &[R], a1: &mut Vec<R>, y: &mu
     }
 }
 
-/// One training sequence: `inputs` and `targets` are T×I and T×O row-major; `present[t]`
-/// says whether the target entity exists at step t (state errors are masked otherwise).
+/// One training sequence: `inputs` and `targets` are T×I and T×O row-major; the outputs are
+/// `slots` equal blocks, one per target entity, and `present[t * slots + j]` says whether the
+/// entity of slot j exists at step t (its state errors are masked otherwise).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sequence<R> {
     pub inputs: Vec<R>,
     pub targets: Vec<R>,
     pub present: Vec<bool>,
+    pub slots: usize,
 }
 
 impl<R> Sequence<R> {
+    /// Number of steps.
     pub fn len(&self) -> usize {
-        self.present.len()
+        self.present.len() / self.slots.max(1)
     }
 
     pub fn is_empty(&self) -> bool {
@@ -317,6 +323,26 @@ pub fn masked_loss<R: Real>(
     loss * scale
 }
 
+/// The loss of one step's outputs made of `present.len()` equal slot blocks, each a
+/// [`masked_loss`] with its own presence; the gradient is written to `dy` if given.
+pub fn slot_loss<R: Real>(
+    y: &[R],
+    target: &[R],
+    present: &[bool],
+    scale: R,
+    mut dy: Option<&mut [R]>,
+) -> R {
+    let e = present.len().max(1);
+    let w = y.len() / e;
+    let mut loss = R::default();
+    for (j, &p) in present.iter().enumerate() {
+        let r = j * w..(j + 1) * w;
+        let d = dy.as_deref_mut().map(|d| &mut d[r.clone()]);
+        loss += masked_loss(&y[r.clone()], &target[r], p, scale, d);
+    }
+    loss
+}
+
 /// Forward pass over a sequence, storing what back-propagation needs.
 #[derive(Debug, Clone, Default)]
 pub struct Tape<R> {
@@ -351,6 +377,11 @@ impl<R: Real> Lstm<R> {
         if t_len == 0 {
             return R::default();
         }
+        let ns = seq.slots.max(1);
+        assert!(
+            no % ns == 0 && seq.present.len() == t_len * ns,
+            "{no} outputs in {ns} slots"
+        );
         let bl = blocks(&s, &self.params);
         tape.gates.resize(t_len * 4 * h, R::default());
         tape.c.resize(t_len * h, R::default());
@@ -393,10 +424,10 @@ impl<R: Real> Lstm<R> {
             let y = &mut tape.y[t * no..(t + 1) * no];
             head(&s, &bl, &hn, &mut a1, y);
             tape.a1[t * d..(t + 1) * d].copy_from_slice(&a1);
-            loss += masked_loss(
+            loss += slot_loss(
                 y,
                 &seq.targets[t * no..(t + 1) * no],
-                seq.present[t],
+                &seq.present[t * ns..(t + 1) * ns],
                 scale,
                 None,
             );
@@ -420,10 +451,10 @@ impl<R: Real> Lstm<R> {
         tape.da1.resize(d, R::default());
         for t in (0..t_len).rev() {
             let y = &tape.y[t * no..(t + 1) * no];
-            masked_loss(
+            slot_loss(
                 y,
                 &seq.targets[t * no..(t + 1) * no],
-                seq.present[t],
+                &seq.present[t * ns..(t + 1) * ns],
                 scale,
                 Some(&mut tape.dy),
             );
@@ -543,39 +574,80 @@ mod tests {
     use super::*;
     use crate::seed::{Stream, rng};
 
-    fn random_seq(shape: Shape, t: usize, r: &mut ChaCha8Rng) -> Sequence<f64> {
+    fn random_seq(shape: Shape, t: usize, slots: usize, r: &mut ChaCha8Rng) -> Sequence<f64> {
         let inputs = (0..t * shape.inputs)
             .map(|_| r.random_range(-1.0..1.0))
             .collect();
         let mut targets: Vec<f64> = (0..t * shape.outputs)
             .map(|_| r.random_range(-1.0..1.0))
             .collect();
-        let present: Vec<bool> = (0..t).map(|_| r.random_bool(0.6)).collect();
+        let present: Vec<bool> = (0..t * slots).map(|_| r.random_bool(0.6)).collect();
+        let w = shape.outputs / slots;
         for (k, p) in present.iter().enumerate() {
-            targets[k * shape.outputs + shape.outputs - 1] = if *p { 1.0 } else { 0.0 };
+            let (step, j) = (k / slots, k % slots);
+            targets[step * shape.outputs + j * w + w - 1] = if *p { 1.0 } else { 0.0 };
         }
         Sequence {
             inputs,
             targets,
             present,
+            slots,
         }
     }
 
     /// f64 finite differences against BPTT, every parameter block, 7 steps.
     #[test]
     fn gradient_matches_finite_differences() {
-        let shape = Shape {
-            inputs: 5,
-            hidden: 6,
-            dense: 4,
-            outputs: 3,
-        };
+        gradient_check(
+            Shape {
+                inputs: 5,
+                hidden: 6,
+                dense: 4,
+                outputs: 3,
+            },
+            1,
+        );
+    }
+
+    /// The same with two output slots masked separately (the joint car + pedestrian model's
+    /// loss).
+    #[test]
+    fn two_slot_gradient_matches_finite_differences() {
+        gradient_check(
+            Shape {
+                inputs: 7,
+                hidden: 6,
+                dense: 4,
+                outputs: 6,
+            },
+            2,
+        );
+    }
+
+    /// The two-slot loss is the sum of each slot's masked loss.
+    #[test]
+    fn slot_loss_is_the_sum_of_the_blocks() {
+        let y = [0.3, -0.2, 0.5, 1.0, 0.1, -0.7];
+        let t = [0.1, 0.4, 1.0, -0.5, 0.2, 0.0];
+        let mut dy = [0.0; 6];
+        let l = slot_loss(&y, &t, &[true, false], 0.5, Some(&mut dy));
+        let mut d1 = [0.0; 3];
+        let mut d2 = [0.0; 3];
+        let l1 = masked_loss(&y[..3], &t[..3], true, 0.5, Some(&mut d1));
+        let l2 = masked_loss(&y[3..], &t[3..], false, 0.5, Some(&mut d2));
+        assert!((l - l1 - l2).abs() < 1e-15);
+        assert_eq!(&dy[..3], &d1);
+        assert_eq!(&dy[3..], &d2);
+        assert_eq!(dy[3], 0.0, "absent slot: state error masked");
+    }
+
+    fn gradient_check(shape: Shape, slots: usize) {
         let mut r = rng(3, Stream::World);
         let mut net: Lstm<f64> = Lstm::init(shape, &mut r);
         for p in &mut net.params {
             *p += r.random_range(-0.3..0.3); // break the zero biases (relu kinks, symmetry)
         }
-        let seq = random_seq(shape, 7, &mut r);
+        let seq = random_seq(shape, 7, slots, &mut r);
         let mut tape = Tape::default();
         let mut grad = vec![0.0; shape.len()];
         net.loss_and_grad(&seq, &mut tape, Some(&mut grad));
@@ -606,7 +678,7 @@ mod tests {
         };
         let mut r = rng(4, Stream::World);
         let net: Lstm<f64> = Lstm::init(shape, &mut r);
-        let seq = random_seq(shape, 9, &mut r);
+        let seq = random_seq(shape, 9, 1, &mut r);
         let mut tape = Tape::default();
         net.loss_and_grad(&seq, &mut tape, None);
         let mut st = net.zero_state();
@@ -648,6 +720,7 @@ mod tests {
                 inputs: xs,
                 targets,
                 present: vec![true; t],
+                slots: 1,
             };
             grad.iter_mut().for_each(|g| *g = 0.0);
             let l = net.loss_and_grad(&seq, &mut tape, Some(&mut grad));
