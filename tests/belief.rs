@@ -107,6 +107,195 @@ fn data_set_is_identical_for_any_thread_count() {
     assert_eq!(s.inputs.len(), s.len() * safeturn::belief::encode::INPUTS);
 }
 
+/// The joint encoding is the per-entity encodings side by side: ego, car slot, pedestrian
+/// slot, obstacle (21 inputs); car block then pedestrian block (12 outputs), masked per slot.
+#[test]
+fn joint_sequence_layout_matches_the_per_entity_ones() {
+    use safeturn::belief::encode::{JOINT_INPUTS, JOINT_OUTPUTS};
+    let m = map();
+    let eps = held_out(4, 31);
+    let enc = safeturn::belief::encode::Encoder::new(&m);
+    let mut some_car = false;
+    let mut some_ped = false;
+    for ep in &eps {
+        let car = dataset::sequence(&enc, ep, Kind::Car);
+        let ped = dataset::sequence(&enc, ep, Kind::Pedestrian);
+        let j = dataset::sequence_slots(&enc, ep, &[Kind::Car, Kind::Pedestrian]);
+        let n = ep.truths.len();
+        assert_eq!((j.len(), j.slots), (n, 2));
+        assert_eq!(j.inputs.len(), n * JOINT_INPUTS);
+        assert_eq!(j.targets.len(), n * JOINT_OUTPUTS);
+        for t in 0..n {
+            let x = &j.inputs[t * 21..(t + 1) * 21];
+            let xc = &car.inputs[t * 15..(t + 1) * 15];
+            let xp = &ped.inputs[t * 15..(t + 1) * 15];
+            assert_eq!(&x[0..11], &xc[0..11], "ego + car slot");
+            assert_eq!(&x[11..17], &xp[5..11], "pedestrian slot");
+            assert_eq!(&x[17..21], &xc[11..15], "obstacle");
+            let y = &j.targets[t * 12..(t + 1) * 12];
+            assert_eq!(&y[0..6], &car.targets[t * 6..(t + 1) * 6]);
+            assert_eq!(&y[6..12], &ped.targets[t * 6..(t + 1) * 6]);
+            assert_eq!(j.present[2 * t], car.present[t]);
+            assert_eq!(j.present[2 * t + 1], ped.present[t]);
+            some_car |= car.present[t];
+            some_ped |= ped.present[t];
+        }
+    }
+    assert!(some_car && some_ped);
+}
+
+/// A joint model trains reproducibly, reloads bit-identically with its variant in the header,
+/// runs as the joint updater, and is refused where per-entity trackers are needed (and the
+/// reverse), with a message that says which model is needed.
+#[test]
+fn joint_model_trains_reloads_and_is_checked_by_variant() {
+    use safeturn::belief::ensemble::JointUpdater;
+    let m = map();
+    let pb = indicatif::ProgressBar::hidden();
+    let cfg = TrainConfig {
+        variant: Variant::Joint,
+        ..tiny_config()
+    };
+    let (mut a, curve) = train(&m, &Params::default(), &cfg, &pb).unwrap();
+    let (b, _) = train(&m, &Params::default(), &cfg, &pb).unwrap();
+    assert_eq!(a.joint, b.joint, "same seed, same weights");
+    assert!(a.car.is_empty() && a.ped.is_empty());
+    assert_eq!(a.joint.len(), 2);
+    assert_eq!((a.meta.shape.inputs, a.meta.shape.outputs), (21, 12));
+    assert_eq!(curve.len(), 2 * 2);
+    assert!(curve.iter().all(|p| p.kind == "joint"));
+    let dir = tempfile::tempdir().unwrap();
+    let path = a.save(dir.path()).unwrap();
+    assert_eq!(a.meta.version, 2);
+    let loaded = EnsembleModel::load_variant(dir.path(), Variant::Joint).unwrap();
+    assert_eq!(loaded, a, "bit-identical reload");
+    assert!(loaded.same_weights(&a));
+    // A joint file is not a per-entity updater ...
+    let e = UpdaterSpec::load(UpdaterKind::Ensemble, dir.path())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("joint") && e.contains("per-entity"), "{e}");
+    // ... and a per-entity file is not a joint model.
+    let e = EnsembleModel::load_variant(&models_dir(), Variant::Joint)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("per-entity") && e.contains("--joint"), "{e}");
+    let e = JointUpdater::new(committed()).err().unwrap().to_string();
+    assert!(e.contains("joint"), "{e}");
+    // The joint updater: one car and one pedestrian track every step, deterministic.
+    let model = Arc::new(loaded);
+    let ep = &held_out(1, 78)[0];
+    let mut u1 = JointUpdater::new(model.clone()).unwrap();
+    let mut u2 = JointUpdater::new(model).unwrap();
+    let x = run(&mut u1, &m, &ep.observations, 1);
+    run(&mut u2, &m, &held_out(1, 79)[0].observations, 1);
+    let y = run(&mut u2, &m, &ep.observations, 1);
+    assert_eq!(x, y, "reset clears the joint updater");
+    for bel in &x {
+        assert_eq!(bel.car_tracks().len(), 1);
+        assert_eq!(bel.pedestrian_tracks().len(), 1);
+        assert_eq!(bel.car_tracks()[0].hyps.len(), 2);
+    }
+    // Corrupting the weights is still caught.
+    let mut bytes = std::fs::read(&path).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x40;
+    std::fs::write(&path, &bytes).unwrap();
+    let e = EnsembleModel::load(dir.path()).unwrap_err().to_string();
+    assert!(e.contains("checksum"), "{e}");
+}
+
+/// Rewrites a model file with another version number and header.
+fn rewrite(path: &std::path::Path, version: u32, edit: impl Fn(&str) -> String) {
+    let bytes = std::fs::read(path).unwrap();
+    let hlen = u64::from_le_bytes(bytes[12..20].try_into().unwrap()) as usize;
+    let header = edit(std::str::from_utf8(&bytes[20..20 + hlen]).unwrap());
+    let mut out = bytes[0..8].to_vec();
+    out.extend_from_slice(&version.to_le_bytes());
+    out.extend_from_slice(&(header.len() as u64).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    out.extend_from_slice(&bytes[20 + hlen..]);
+    std::fs::write(path, out).unwrap();
+}
+
+/// Header variant validation: a version-1 file is per-entity (old files load unchanged), and a
+/// header whose variant, version or shapes disagree gives an error, not a panic.
+#[test]
+fn header_variant_is_validated() {
+    let mut m = (*committed()).clone();
+    assert_eq!(
+        m.meta.variant,
+        Variant::PerEntity,
+        "version-1 file: per-entity"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let path = m.save(dir.path()).unwrap();
+    let load = || {
+        EnsembleModel::load(dir.path())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default()
+    };
+    let joint = |h: &str| h.replace(r#""checksum""#, r#""variant":"joint","checksum""#);
+    // Version 1 with a variant field: inconsistent.
+    rewrite(&path, 1, joint);
+    let e = load();
+    assert!(
+        e.contains("variant joint") && e.contains("train-belief"),
+        "{e}"
+    );
+    // Version 2, joint, but per-entity shapes (a per-entity file relabelled).
+    m.save(dir.path()).unwrap();
+    rewrite(&path, 2, |h| {
+        joint(&h.replace(r#""version":1"#, r#""version":2"#))
+    });
+    let e = load();
+    assert!(e.contains("joint networks have 15 inputs"), "{e}");
+    // An unknown variant.
+    m.save(dir.path()).unwrap();
+    rewrite(&path, 2, |h| {
+        h.replace(r#""version":1"#, r#""version":2"#)
+            .replace(r#""checksum""#, r#""variant":"bogus","checksum""#)
+    });
+    let e = load();
+    assert!(e.contains("bad header") && e.contains("bogus"), "{e}");
+    // A future version.
+    m.save(dir.path()).unwrap();
+    rewrite(&path, 3, |h| h.to_string());
+    let e = load();
+    assert!(e.contains("format version 3"), "{e}");
+    // Untouched, it loads again.
+    m.save(dir.path()).unwrap();
+    assert_eq!(EnsembleModel::load(dir.path()).unwrap(), m);
+}
+
+/// One car member trained alone (`--kinds car --members 1`) is member 0 of a full run; such a
+/// file loads for study but is refused as the updater.
+#[test]
+fn one_kind_member_equals_member_zero_of_a_full_run() {
+    let m = map();
+    let pb = indicatif::ProgressBar::hidden();
+    let (full, _) = train(&m, &Params::default(), &tiny_config(), &pb).unwrap();
+    let cfg = TrainConfig {
+        members: 1,
+        kinds: vec![Kind::Car],
+        ..tiny_config()
+    };
+    let (mut one, _) = train(&m, &Params::default(), &cfg, &pb).unwrap();
+    assert_eq!(one.car.len(), 1);
+    assert!(one.ped.is_empty());
+    assert_eq!(one.car[0], full.car[0]);
+    let dir = tempfile::tempdir().unwrap();
+    one.save(dir.path()).unwrap();
+    let loaded = EnsembleModel::load(dir.path()).unwrap();
+    assert_eq!(loaded, one);
+    assert_eq!(loaded.meta.version, 2);
+    let e = UpdaterSpec::load(UpdaterKind::Ensemble, dir.path())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("only car networks"), "{e}");
+}
+
 #[test]
 fn training_is_reproducible_and_reloads_bit_identically() {
     let m = map();

@@ -627,8 +627,8 @@ mod tests {
     /// The two-slot loss is the sum of each slot's masked loss.
     #[test]
     fn slot_loss_is_the_sum_of_the_blocks() {
-        let y = [0.3, -0.2, 0.5, 1.0, 0.1, -0.7];
-        let t = [0.1, 0.4, 1.0, -0.5, 0.2, 0.0];
+        let y: [f64; 6] = [0.3, -0.2, 0.5, 1.0, 0.1, -0.7];
+        let t: [f64; 6] = [0.1, 0.4, 1.0, -0.5, 0.2, 0.0];
         let mut dy = [0.0; 6];
         let l = slot_loss(&y, &t, &[true, false], 0.5, Some(&mut dy));
         let mut d1 = [0.0; 3];
@@ -662,7 +662,11 @@ mod tests {
             net.params[k] = orig;
             let fd = (lp - lm) / (2.0 * e);
             let rel = (fd - grad[k]).abs() / (fd.abs() + grad[k].abs()).max(1e-6);
-            worst = worst.max(rel);
+            // Central differences with step 1e-6 on a loss of order 1 carry a rounding error
+            // of about 1e-10, which is relative 1e-4 on the smallest gradients (~1e-6).
+            if (fd - grad[k]).abs() > 1e-9 {
+                worst = worst.max(rel);
+            }
         }
         assert!(worst < 1e-5, "worst relative gradient error {worst:e}");
     }
