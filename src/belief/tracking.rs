@@ -303,8 +303,9 @@ pub fn evaluate_nets(
     use super::encode::{Encoder, SLOT_OUTPUTS, Variant};
     use crate::rnn::{Lstm, Scratch};
     let enc = Encoder::new(map);
-    // (networks, their slots, the slot scored)
-    let mut cases: Vec<(&[Lstm<f32>], Vec<Kind>, usize, Kind)> = Vec::new();
+    // (networks, their slots, the slot scored, its kind)
+    type Case<'a> = (&'a [Lstm<f32>], Vec<Kind>, usize, Kind);
+    let mut cases: Vec<Case<'_>> = Vec::new();
     match model.meta.variant {
         Variant::PerEntity => {
             if !model.car.is_empty() {
@@ -342,7 +343,7 @@ pub fn evaluate_nets(
                 for (m, net) in nets.iter().enumerate() {
                     net.step(x, &mut states[m], &mut sc, &mut y);
                     let (kin, p) = enc.decode(&y[j * SLOT_OUTPUTS..(j + 1) * SLOT_OUTPUTS]);
-                    pos = pos + kin.pos / k as f64;
+                    pos += kin.pos / k as f64;
                     pres += p / k as f64;
                     each.push(kin.pos);
                 }
