@@ -182,6 +182,12 @@ fn joint_model_trains_reloads_and_is_checked_by_variant() {
     assert!(e.contains("per-entity") && e.contains("--joint"), "{e}");
     let e = JointUpdater::new(committed()).err().unwrap().to_string();
     assert!(e.contains("joint"), "{e}");
+    let e = spec(UpdaterKind::Ensemble, Some(Arc::new(a.clone())))
+        .build(&SensorSpec::EVALUATION)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("per-entity") && e.contains("joint model"), "{e}");
     // The joint updater: one car and one pedestrian track every step, deterministic.
     let model = Arc::new(loaded);
     let ep = &held_out(1, 78)[0];

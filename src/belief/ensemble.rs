@@ -77,7 +77,8 @@ pub struct EnsembleMeta {
     pub seed: u64,
     pub birth: f64,
     pub sensor: String,
-    /// Final validation loss of each car member, then each pedestrian member.
+    /// Final validation loss of each car member, then each pedestrian member (joint variant:
+    /// each joint member, the sum of both slots' losses).
     pub val_loss: Vec<f64>,
     pub train_seconds: f64,
     /// FNV-1a of the little-endian f32 weights, car members first.

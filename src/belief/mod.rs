@@ -363,6 +363,16 @@ impl UpdaterSpec {
                             .into(),
                     )
                 })?;
+                if m.meta.variant != encode::Variant::PerEntity
+                    || m.car.is_empty()
+                    || m.ped.is_empty()
+                {
+                    return Err(Error::InvalidArgument(format!(
+                        "the ensemble updater needs per-entity car and pedestrian trackers, got a {} model of {} (safeturn train-belief without --joint or --kinds)",
+                        m.meta.variant.name(),
+                        m.meta.kinds.join(", ")
+                    )));
+                }
                 let mut u = ensemble::EnsembleUpdater::new(m);
                 u.visibility_gate = self.visibility_gate;
                 Box::new(u)
