@@ -235,16 +235,9 @@ impl Belief {
         weighting: Qmdp,
         mut f: impl FnMut(Option<&Car>, Option<&Pedestrian>) -> [f64; N],
     ) -> [f64; N] {
-        let (cars, peds): (Vec<&Track<Car>>, Vec<&Track<Pedestrian>>) = match weighting {
-            Qmdp::Threshold => (self.cars().collect(), self.pedestrians().collect()),
-            Qmdp::Presence => (
-                self.cars.iter().filter(|t| t.presence > 0.0).collect(),
-                self.pedestrians
-                    .iter()
-                    .filter(|t| t.presence > 0.0)
-                    .collect(),
-            ),
-        };
+        let cars: Vec<Weighed<'_, Car>> = weighed(weighting, &self.cars, self.threshold);
+        let peds: Vec<Weighed<'_, Pedestrian>> =
+            weighed(weighting, &self.pedestrians, self.threshold);
         let absent = f(None, None);
         let mut out = absent;
         let mut fold = |v: [f64; N]| {
@@ -252,38 +245,68 @@ impl Belief {
                 *o = o.min(x);
             }
         };
-        // Each track alone (the other entity absent): its presence and its hypotheses' mean.
-        let car_alone: Vec<(f64, [f64; N])> = cars
+        // Each track alone (the other entity absent): the mean over its hypotheses.
+        let car_alone: Vec<[f64; N]> = cars
             .iter()
-            .map(|c| {
-                let (r, n) = hyp_weights(weighting, c);
-                (r, mean(n, |k| f(nth_hyp(weighting, c, k), None)))
-            })
+            .map(|c| mean(c.hyps.len(), |k| f(c.hyps[k], None)))
             .collect();
-        let ped_alone: Vec<(f64, [f64; N])> = peds
+        let ped_alone: Vec<[f64; N]> = peds
             .iter()
-            .map(|p| {
-                let (r, n) = hyp_weights(weighting, p);
-                (r, mean(n, |k| f(None, nth_hyp(weighting, p, k))))
-            })
+            .map(|p| mean(p.hyps.len(), |k| f(None, p.hyps[k])))
             .collect();
-        for &(r, m) in car_alone.iter().chain(&ped_alone) {
-            fold(mix(&[(r, m), (1.0 - r, absent)]));
+        for (t, m) in cars
+            .iter()
+            .map(|c| c.presence)
+            .zip(&car_alone)
+            .chain(peds.iter().map(|p| p.presence).zip(&ped_alone))
+        {
+            fold(mix(&[(t, *m), (1.0 - t, absent)]));
         }
-        for (c, &(rc, mc)) in cars.iter().zip(&car_alone) {
-            for (p, &(rp, mp)) in peds.iter().zip(&ped_alone) {
-                let n = hyp_weights(weighting, c).1.max(hyp_weights(weighting, p).1);
-                let both = mean(n, |k| f(nth_hyp(weighting, c, k), nth_hyp(weighting, p, k)));
+        for (c, mc) in cars.iter().zip(&car_alone) {
+            for (p, mp) in peds.iter().zip(&ped_alone) {
+                let n = c.hyps.len().max(p.hyps.len());
+                // Hypothesis k of each track; a track with fewer repeats them cyclically.
+                let both = mean(n, |k| f(c.hyps[k % c.hyps.len()], p.hyps[k % p.hyps.len()]));
+                let (rc, rp) = (c.presence, p.presence);
                 fold(mix(&[
                     (rc * rp, both),
-                    (rc * (1.0 - rp), mc),
-                    ((1.0 - rc) * rp, mp),
+                    (rc * (1.0 - rp), *mc),
+                    ((1.0 - rc) * rp, *mp),
                     ((1.0 - rc) * (1.0 - rp), absent),
                 ]));
             }
         }
         out
     }
+}
+
+/// A track as QMDP averages it: the probability that it is present and the hypotheses to
+/// average over (never empty).
+struct Weighed<'a, T> {
+    presence: f64,
+    hyps: Vec<Option<&'a T>>,
+}
+
+/// The tracks that take part, per [`Qmdp`]: for `Threshold` the reported ones, present with
+/// probability 1, over all their hypotheses (an absent hypothesis counts as absent); for
+/// `Presence` every track with a present hypothesis, with its presence, over the present ones.
+fn weighed<T>(weighting: Qmdp, tracks: &[Track<T>], threshold: f64) -> Vec<Weighed<'_, T>> {
+    tracks
+        .iter()
+        .filter_map(|t| match weighting {
+            Qmdp::Threshold => t.reported(threshold).then(|| Weighed {
+                presence: 1.0,
+                hyps: t.hyps.iter().map(Option::as_ref).collect(),
+            }),
+            Qmdp::Presence => {
+                let hyps: Vec<Option<&T>> = t.hyps.iter().flatten().map(Some).collect();
+                (t.presence > 0.0 && !hyps.is_empty()).then(|| Weighed {
+                    presence: t.presence.min(1.0),
+                    hyps,
+                })
+            }
+        })
+        .collect()
 }
 
 fn mean<const N: usize>(n: usize, mut f: impl FnMut(usize) -> [f64; N]) -> [f64; N] {
@@ -338,35 +361,6 @@ impl Qmdp {
         match self {
             Qmdp::Presence => "presence",
             Qmdp::Threshold => "threshold",
-        }
-    }
-}
-
-/// A track's (probability present, number of hypotheses averaged over).
-fn hyp_weights<T>(weighting: Qmdp, t: &Track<T>) -> (f64, usize) {
-    match weighting {
-        Qmdp::Threshold => (1.0, t.hyps.len().max(1)),
-        Qmdp::Presence => {
-            let n = t.hyps.iter().flatten().count();
-            if n == 0 {
-                (0.0, 1)
-            } else {
-                (t.presence.min(1.0), n)
-            }
-        }
-    }
-}
-
-/// The k-th hypothesis averaged over: all of them (absent ones included) for
-/// [`Qmdp::Threshold`], the present ones for [`Qmdp::Presence`].
-fn nth_hyp<T>(weighting: Qmdp, t: &Track<T>, k: usize) -> Option<&T> {
-    match weighting {
-        Qmdp::Threshold => t.hyp(k),
-        Qmdp::Presence => {
-            let n = t.hyps.iter().flatten().count();
-            (n > 0)
-                .then(|| t.hyps.iter().flatten().nth(k % n))
-                .flatten()
         }
     }
 }
