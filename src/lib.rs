@@ -15,6 +15,7 @@ pub mod eval;
 pub mod geometry;
 pub mod map;
 pub mod obstacles;
+pub mod optim;
 pub mod params;
 pub mod policy;
 pub mod render;

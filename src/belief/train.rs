@@ -22,8 +22,9 @@ use super::encode::{Encoder, Variant};
 use super::ensemble::{EnsembleMeta, EnsembleModel, FORMAT_VERSION};
 use crate::error::{Error, Result};
 use crate::map::Map;
+use crate::optim::Adam;
 use crate::params::Params;
-use crate::rnn::{Adam, Lstm, Sequence, Shape, Tape};
+use crate::rnn::{Lstm, Sequence, Shape, Tape};
 use crate::seed::{Stream, rng, splitmix64};
 
 #[derive(Debug, Clone)]
@@ -184,7 +185,7 @@ pub fn train(
             let job_seed = splitmix64(cfg.seed ^ ((m as u64 + 1) << 8) ^ code);
             let mut r = rng(job_seed, Stream::Policy);
             let mut net: Lstm<f32> = Lstm::init(shape, &mut r);
-            let mut adam = Adam::new(shape.len(), cfg.lr);
+            let mut adam = Adam::new(shape.len(), cfg.lr).with_clip(1.0);
             let mut grad = vec![0f32; shape.len()];
             let mut tape = Tape::default();
             let mut order: Vec<usize> = (0..train.len()).collect();

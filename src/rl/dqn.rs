@@ -17,7 +17,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::features::{N_FEATURES, features};
-use super::mlp::{Adam, BackScratch, Mlp, Q_LAYERS, Tape};
+use super::mlp::{BackScratch, Mlp, Q_LAYERS, Tape};
 use super::model::QNet;
 use super::replay::{PerParams, Replay, Transition};
 use crate::belief::UpdaterKind;
@@ -25,6 +25,7 @@ use crate::checker::{SharedTable, safe_actions};
 use crate::error::{Error, Result};
 use crate::eval::{self, EvalRecord};
 use crate::map::Map;
+use crate::optim::Adam;
 use crate::params::Params;
 use crate::policy::rl::masked_argmax;
 use crate::policy::{PolicyContext, PolicyKind};

@@ -223,48 +223,6 @@ fn dot<T: Float>(a: &[T], b: &[T]) -> T {
     acc.iter().fold(s, |s, v| s + *v)
 }
 
-/// Adam (Kingma & Ba) on a flat parameter vector.
-#[derive(Debug, Clone)]
-pub struct Adam {
-    pub lr: f32,
-    pub beta1: f32,
-    pub beta2: f32,
-    pub eps: f32,
-    m: Vec<f32>,
-    v: Vec<f32>,
-    t: i32,
-}
-
-impl Adam {
-    pub fn new(n: usize, lr: f32) -> Self {
-        Adam {
-            lr,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            m: vec![0.0; n],
-            v: vec![0.0; n],
-            t: 0,
-        }
-    }
-
-    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
-        self.t += 1;
-        let b1t = 1.0 - self.beta1.powi(self.t);
-        let b2t = 1.0 - self.beta2.powi(self.t);
-        let step = self.lr * b2t.sqrt() / b1t;
-        for ((p, g), (m, v)) in params
-            .iter_mut()
-            .zip(grad)
-            .zip(self.m.iter_mut().zip(self.v.iter_mut()))
-        {
-            *m = self.beta1 * *m + (1.0 - self.beta1) * g;
-            *v = self.beta2 * *v + (1.0 - self.beta2) * g * g;
-            *p -= step * *m / (v.sqrt() + self.eps);
-        }
-    }
-}
-
 impl Mlp<f32> {
     /// An f64 copy (for the gradient test).
     pub fn to_f64(&self) -> Mlp<f64> {

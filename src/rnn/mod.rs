@@ -518,57 +518,6 @@ impl<R: Real> Lstm<R> {
     }
 }
 
-/// Adam (Kingma & Ba) with global-norm gradient clipping.
-#[derive(Debug, Clone)]
-pub struct Adam {
-    pub lr: f32,
-    pub beta1: f32,
-    pub beta2: f32,
-    pub eps: f32,
-    pub clip: f32,
-    m: Vec<f32>,
-    v: Vec<f32>,
-    t: i32,
-}
-
-impl Adam {
-    pub fn new(n: usize, lr: f32) -> Self {
-        Adam {
-            lr,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            clip: 1.0,
-            m: vec![0.0; n],
-            v: vec![0.0; n],
-            t: 0,
-        }
-    }
-
-    /// One update of `params` with `grad` (clipped to norm `clip` first).
-    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
-        let norm = grad.iter().map(|g| g * g).sum::<f32>().sqrt();
-        let k = if norm.is_finite() && norm > self.clip {
-            self.clip / norm
-        } else if norm.is_finite() {
-            1.0
-        } else {
-            return; // skip a non-finite gradient
-        };
-        self.t += 1;
-        let b1t = 1.0 - self.beta1.powi(self.t);
-        let b2t = 1.0 - self.beta2.powi(self.t);
-        for i in 0..params.len() {
-            let g = grad[i] * k;
-            self.m[i] = self.beta1 * self.m[i] + (1.0 - self.beta1) * g;
-            self.v[i] = self.beta2 * self.v[i] + (1.0 - self.beta2) * g * g;
-            let mh = self.m[i] / b1t;
-            let vh = self.v[i] / b2t;
-            params[i] -= self.lr * mh / (vh.sqrt() + self.eps);
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -707,7 +656,7 @@ mod tests {
         };
         let mut r = rng(5, Stream::World);
         let mut net: Lstm<f32> = Lstm::init(shape, &mut r);
-        let mut adam = Adam::new(shape.len(), 1e-2);
+        let mut adam = crate::optim::Adam::new(shape.len(), 1e-2).with_clip(1.0);
         let mut tape = Tape::default();
         let mut grad = vec![0.0f32; shape.len()];
         let mut last = 0.0;
