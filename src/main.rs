@@ -708,7 +708,17 @@ fn run(cli: Cli) -> Result<()> {
                 .map_err(|e| Error::Other(format!("thread pool: {e}")))?;
             let mut records: Vec<EvalRecord> = Vec::new();
             let episodes_file = out.as_deref().map(batch::episodes_path);
-            let mut episode_lines: Vec<batch::EpisodeRecord> = Vec::new();
+            if let Some(path) = &episodes_file {
+                // A fresh run: the episodes of each record are appended after it.
+                let werr = |e| Error::Write {
+                    path: path.clone(),
+                    source: e,
+                };
+                if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                    std::fs::create_dir_all(dir).map_err(werr)?;
+                }
+                std::fs::File::create(path).map_err(werr)?;
+            }
             for sc in &scenarios {
                 for &pk in &policies {
                     for spec in &specs {
@@ -719,12 +729,11 @@ fn run(cli: Cli) -> Result<()> {
                         })?;
                         pb.finish_and_clear();
                         if let Some(path) = &episodes_file {
-                            episode_lines.extend(
-                                results
-                                    .iter()
-                                    .map(|r| batch::EpisodeRecord::mirror(&rec, r)),
-                            );
-                            eval::write_jsonl_atomic(path, &episode_lines)?;
+                            let lines: Vec<batch::EpisodeRecord> = results
+                                .iter()
+                                .map(|r| batch::EpisodeRecord::mirror(&rec, r))
+                                .collect();
+                            eval::append_jsonl(path, &lines)?;
                         }
                         records.push(rec);
                         if let Some(path) = &out {

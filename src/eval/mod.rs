@@ -220,15 +220,24 @@ pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     })
 }
 
-/// Writes one JSON object per line, atomically as [`write_json_atomic`].
-pub fn write_jsonl_atomic<T: Serialize>(path: &Path, values: &[T]) -> Result<()> {
-    write_atomic(path, |f| {
-        for v in values {
-            serde_json::to_writer(&mut *f, v)?;
-            f.write_all(b"\n")?;
-        }
-        Ok(())
-    })
+/// Appends one JSON object per line to `path` in a single write, then syncs.
+pub fn append_jsonl<T: Serialize>(path: &Path, values: &[T]) -> Result<()> {
+    let werr = |e| Error::Write {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let mut buf = Vec::new();
+    for v in values {
+        serde_json::to_writer(&mut buf, v).map_err(|e| Error::Other(e.to_string()))?;
+        buf.push(b'\n');
+    }
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(werr)?;
+    f.write_all(&buf).map_err(werr)?;
+    f.sync_all().map_err(werr)
 }
 
 fn write_atomic(
