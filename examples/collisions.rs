@@ -3,11 +3,13 @@
 //! belief and A_safe, the true road users and the belief's tracks.
 //!
 //! cargo run --release --example collisions [scenario] [policy] [updater] [episodes] [shown]
-//! (SHOW_STEPS=N: how many steps are shown before each collision; QMDP=presence|threshold.)
+//! (SHOW_STEPS=N: how many steps are shown before each collision; QMDP=presence|threshold;
+//! SHIELD=budget|threshold. "safe" is the λ-threshold set, for reference.)
 
 use std::sync::Arc;
 
 use safeturn::belief::{Qmdp, UpdaterKind, UpdaterSpec};
+use safeturn::checker::shield::ShieldKind;
 use safeturn::checker::{CheckerParams, PsTable, safe_actions};
 use safeturn::eval::{Controller, run_episode};
 use safeturn::map::Map;
@@ -59,6 +61,8 @@ fn main() -> safeturn::Result<()> {
         safe_rl: Some(load("safe-rl")?),
         rl: Some(load("rl")?),
         qmdp,
+        shield: ShieldKind::parse(&std::env::var("SHIELD").unwrap_or_else(|_| "budget".into()))?,
+        decision_steps: None,
     };
     let mut pol = kind.build(&ctx)?;
     let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
@@ -76,7 +80,7 @@ fn main() -> safeturn::Result<()> {
         let (outcome, steps) = run_episode(&mut w, ctl, &params, seed, |v| {
             let rule = RuleBased.act(&map, &params, v.belief);
             let ps = table.ps_belief(&map, v.belief, qmdp);
-            let mask = safe_actions(&ps, table.meta.checker.threshold);
+            let mask = safe_actions(&ps, table.meta.checker.threshold); // λ-set, for reference
             let cars: Vec<String> = v
                 .truth
                 .cars

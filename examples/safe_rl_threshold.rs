@@ -44,7 +44,8 @@ fn main() -> safeturn::Result<()> {
             table: Some(Arc::new(table)),
             safe_rl: Some(net.clone()),
             rl: None,
-            qmdp: Default::default(),
+            shield: safeturn::checker::shield::ShieldKind::Threshold,
+            ..Default::default()
         };
         let mut recs = Vec::new();
         for name in ["c", "d", "e"] {

@@ -5,6 +5,7 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand};
 
 use safeturn::belief::{Qmdp, UpdaterKind, UpdaterSpec};
+use safeturn::checker::shield::ShieldKind;
 use safeturn::checker::{self, CheckerParams, PsTable, Resolution};
 use safeturn::error::{Error, Result};
 use safeturn::eval::{self, Controller, EvalRecord};
@@ -69,6 +70,14 @@ struct TableArgs {
     /// presence threshold, uniform weights).
     #[arg(long, default_value = "presence")]
     qmdp: String,
+    /// The masked policies' shield: budget (the episode's risk budget 1 − λ, carried over
+    /// the decisions) or threshold (the paper's per-decision P_S > λ).
+    #[arg(long, default_value = "budget")]
+    shield: String,
+    /// Steps each decision of the masked and learned policies is held (default: the table's
+    /// model step, 5; the networks' training repeat).
+    #[arg(long)]
+    decision_steps: Option<u32>,
 }
 
 /// The controller of one episode: policy, belief updater and which episode (`run`, `render`).
@@ -135,7 +144,12 @@ impl TableArgs {
             self.models.display().to_string(),
             "--qmdp".into(),
             self.qmdp.clone(),
+            "--shield".into(),
+            self.shield.clone(),
         ];
+        if let Some(k) = self.decision_steps {
+            a.extend(["--decision-steps".into(), k.to_string()]);
+        }
         if let Some(p) = self.car_birth {
             a.extend(["--car-birth".into(), p.to_string()]);
         }
@@ -149,11 +163,7 @@ impl TableArgs {
         let res = match self.resolution.as_str() {
             "paper" => Resolution::PAPER,
             "coarse" => Resolution::COARSE,
-            "tiny" => Resolution {
-                pos: 8.0,
-                vel: 5.0,
-                ped_pos: 5.0,
-            },
+            "tiny" => Resolution::TINY,
             other => {
                 return Err(Error::InvalidArgument(format!(
                     "unknown resolution '{other}'; valid: paper, coarse, tiny"
@@ -183,8 +193,15 @@ impl TableArgs {
         params: &Params,
         policies: &[PolicyKind],
     ) -> Result<PolicyContext> {
+        if self.decision_steps == Some(0) {
+            return Err(Error::InvalidArgument(
+                "--decision-steps must be at least 1".into(),
+            ));
+        }
         let mut ctx = PolicyContext {
             qmdp: Qmdp::parse(&self.qmdp)?,
+            shield: ShieldKind::parse(&self.shield)?,
+            decision_steps: self.decision_steps,
             ..PolicyContext::default()
         };
         for p in policies {

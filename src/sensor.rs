@@ -14,8 +14,13 @@
 //!    σ_pos(d) = base + per_m·d and the speed gets σ_vel(d), d being the distance from the ego's
 //!    front bumper centre to the target's centre. The heading is not noised (as the original).
 //!    Speeds are non-negative in every scene, so a measured speed below zero is reported as 0.
-//!    Observed cars carry no route (`route: None`); an observed pedestrian's crossing is
-//!    re-derived from the noisy pose with [`Map::match_crossing`].
+//!    An observed car's route is never read. The sensor sees its **turn signal**: turning
+//!    cars show their blinker over the whole window, as SUMO's drivers do (measured: SUMO's
+//!    ES and WS cars signal from insertion to the junction exit). The car's route is then
+//!    known when its observed pose and signal leave one route ([`Map::route_from_signal`]:
+//!    from each arm one route goes straight and one turns), otherwise `route: None`. An
+//!    observed pedestrian's crossing is re-derived from the noisy pose with
+//!    [`Map::match_crossing`].
 //! 4. **False positives.** When no target is visible (none exists, or every one is occluded),
 //!    a phantom car appears with probability `false_positive_rate`, and independently a
 //!    phantom pedestrian with the same probability (as the original). A phantom car is on a
@@ -29,7 +34,7 @@
 //! phantom, never reused within an episode and disjoint from the worlds' ids.
 //!
 //! A perfect sensor returns every road user exactly (no occlusion, as the original's
-//! `PerfectSensor`), without the cars' routes. The sensor draws from its own random stream
+//! `PerfectSensor`); the cars' routes only as their turn signals tell them. The sensor draws from its own random stream
 //! ([`Stream::Sensor`]), so the world's episode does not depend on the sensor settings.
 
 use rand::RngExt;
@@ -42,6 +47,13 @@ use crate::map::Map;
 use crate::scenario::SensorSpec;
 use crate::scene::{Car, EgoState, EntityId, Obstacle, OnCrossing, Pedestrian, Scene};
 use crate::seed::{Stream, rng};
+
+/// The route an observed car is known to follow from its turn signal and observed pose (see
+/// the module doc), or `None` when that leaves several. `truth` is the car as it is.
+fn signalled_route(map: &Map, seen: &Car, truth: &Car) -> Option<(crate::map::RouteId, f64)> {
+    let (route, _) = truth.route?;
+    map.route_from_signal(seen.pos, seen.heading, map.turn_signal(route))
+}
 
 /// First id given to a phantom (false positive). Worlds number their road users from 1 and
 /// never reach it.
@@ -208,9 +220,11 @@ impl Sensor {
     /// One measurement of the ground-truth scene `truth`.
     pub fn observe(&mut self, map: &Map, truth: &Scene) -> Observation {
         if self.spec.perfect {
-            return Observation {
-                scene: truth.without_routes(),
-            };
+            let mut scene = truth.without_routes();
+            for (c, t) in scene.cars.iter_mut().zip(&truth.cars) {
+                c.route = signalled_route(map, c, t);
+            }
+            return Observation { scene };
         }
         let front = ego_front(map, &truth.ego);
         let mut any_visible = false;
@@ -227,13 +241,15 @@ impl Sensor {
             let (sp, sv) = (self.pos_sigma(d), self.vel_sigma(d));
             let pos = c.pos + Vec2::new(sp * self.normal(), sp * self.normal());
             let speed = (c.speed + sv * self.normal()).max(0.0);
-            cars.push(Car {
+            let mut seen = Car {
                 id: c.id,
                 pos,
                 heading: c.heading,
                 speed,
                 route: None,
-            });
+            };
+            seen.route = signalled_route(map, &seen, c);
+            cars.push(seen);
         }
         let mut pedestrians = Vec::with_capacity(truth.pedestrians.len());
         for p in &truth.pedestrians {
@@ -284,6 +300,7 @@ impl Sensor {
     }
 
     fn phantom_car(&mut self, map: &Map) -> Car {
+        // A phantom shows the blinker of the route it was drawn on.
         let r = map.car_routes[self.rng.random_range(0..map.car_routes.len())];
         let route = &map.routes[r];
         let s = self
@@ -296,7 +313,7 @@ impl Sensor {
             pos,
             heading,
             speed,
-            route: None,
+            route: map.route_from_signal(pos, heading, map.turn_signal(r)),
         }
     }
 

@@ -15,11 +15,7 @@ use safeturn::params::Params;
 use safeturn::scene::{Car, EgoState, OnCrossing, Pedestrian, Scene};
 
 /// A very coarse grid: small enough for explicit exports.
-const TINY: Resolution = Resolution {
-    pos: 8.0,
-    vel: 5.0,
-    ped_pos: 5.0,
-};
+const TINY: Resolution = Resolution::TINY;
 
 fn model(res: Resolution, car_birth: f64, ped_birth: f64) -> (Map, Model) {
     let map = Map::load_default().unwrap();

@@ -6,6 +6,7 @@ use std::sync::{Arc, OnceLock};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use safeturn::checker::shield::ShieldKind;
 use safeturn::checker::{CheckerParams, PsTable, Resolution, SharedTable, safe_actions};
 use safeturn::eval::{Controller, run_episode};
 use safeturn::map::Map;
@@ -329,8 +330,8 @@ fn safe_rl_acts_only_within_a_safe_and_rl_ignores_the_mask() {
     let map = map();
     let t = table();
     let net = Arc::new(random_net(21));
-    let safe = DecomposedQ::safe(net.clone(), t.clone());
-    let plain = DecomposedQ::plain(net.clone());
+    let mut safe = DecomposedQ::safe(net.clone(), t.clone(), ShieldKind::Threshold);
+    let mut plain = DecomposedQ::plain(net.clone());
     let beliefs = sampled_beliefs(30);
     assert!(beliefs.len() > 200);
     let mut restricted = 0;
@@ -427,7 +428,7 @@ fn learned_policies_parse_and_need_their_artefacts() {
         table: Some(table()),
         safe_rl: Some(Arc::new(random_net(1))),
         rl: Some(Arc::new(random_net(2))),
-        qmdp: Default::default(),
+        ..Default::default()
     };
     let mut p: Box<dyn Policy> = PolicyKind::SafeRl.build(&ctx).unwrap();
     assert_eq!(p.name(), "safe-rl");
@@ -482,7 +483,8 @@ fn decide_belief_averages_q_and_ps_over_hypotheses() {
                 vec![],
                 PRESENCE_THRESHOLD,
             );
-            let pol = DecomposedQ::safe(net.clone(), t.clone()).with_qmdp(qmdp);
+            let mut pol =
+                DecomposedQ::safe(net.clone(), t.clone(), ShieldKind::Threshold).with_qmdp(qmdp);
             let (_, q, ps, mask) = pol.decide_belief(&map, &b);
             let f = |c: Option<&Car>| net.q(&features(&map, &s.ego, c, None));
             let p = |c: Option<&Car>| t.ps_pair(&map, &ego_only, c, None);
@@ -496,7 +498,8 @@ fn decide_belief_averages_q_and_ps_over_hypotheses() {
             assert_eq!(mask, safe_actions(&ps, t.meta.checker.threshold));
         }
         // A certain belief: the decomposition of its scene.
-        let (a, q, ps, _) = DecomposedQ::safe(net.clone(), t.clone()).decide(&map, s);
+        let (a, q, ps, _) =
+            DecomposedQ::safe(net.clone(), t.clone(), ShieldKind::Threshold).decide(&map, s);
         let (qd, psd) = fused_q_ps(&net, &t, &map, s);
         assert_eq!((q, ps), (qd, psd));
         assert!(a < 4);

@@ -231,7 +231,11 @@ fn noise_is_centred_and_grows_linearly_with_distance() {
             let o = s.observe(&m, &sc);
             let c = &o.scene.cars[0];
             assert_eq!(c.id, 1);
-            assert_eq!(c.route, None, "observed cars carry no route");
+            assert!(
+                c.route.is_none_or(|(r, _)| r == truth_car.route.unwrap().0),
+                "an observed car is on no route but its own: {:?}",
+                c.route
+            );
             assert_eq!(c.heading, truth_car.heading, "heading is not noised");
             ex.push(c.pos.x - truth_car.pos.x);
             ey.push(c.pos.y - truth_car.pos.y);
@@ -397,7 +401,7 @@ fn observed_pedestrians_are_matched_to_their_crossing() {
 }
 
 #[test]
-fn perfect_sensor_returns_the_truth_without_routes() {
+fn perfect_sensor_returns_the_truth_with_the_signalled_routes() {
     let m = map();
     let west = building(&m, Side::West, 18.75).unwrap();
     let sc = scene(
@@ -407,7 +411,15 @@ fn perfect_sensor_returns_the_truth_without_routes() {
         vec![west],
     );
     let mut s = sensor(SensorSpec::PERFECT, 1);
-    assert_eq!(s.observe(&m, &sc).scene, sc.without_routes());
+    let seen = s.observe(&m, &sc).scene;
+    let (r, at) = seen.cars[0]
+        .route
+        .expect("a straight car's route from its (absent) signal");
+    let (tr, ts) = sc.cars[0].route.unwrap();
+    assert!(r == tr && (at - ts).abs() < 1e-9);
+    let mut same = seen.clone();
+    same.cars[0].route = sc.cars[0].route;
+    assert_eq!(same, sc);
 }
 
 #[test]
@@ -516,7 +528,7 @@ fn perfect_sensor_pipeline_equals_acting_on_the_truth() {
             let mut pol = RuleBased;
             let mut direct = Vec::new();
             while !w.outcome().is_terminal() {
-                let b = safeturn::belief::Belief::new(w.scene().without_routes());
+                let b = safeturn::belief::Belief::new(w.scene().clone());
                 let a = pol.act(&m, &params, &b);
                 direct.push(a);
                 w.step(params.ego_actions[a]).unwrap();
@@ -623,4 +635,38 @@ fn evaluation_records_the_updater() {
     assert_eq!(rec.updater, "previous");
     let json = serde_json::to_string(&rec).unwrap();
     assert!(json.contains("\"updater\":\"previous\""), "{json}");
+}
+
+/// Turning cars show their blinker (as SUMO's do): the sensor reports the one route that the
+/// observed pose and the signal leave, so a car on a shared approach is told apart.
+#[test]
+fn turn_signals_tell_the_route_on_a_shared_approach() {
+    use safeturn::map::TurnSignal;
+    let m = map();
+    let sig = |id: &str| m.turn_signal(m.route_by_id(id).unwrap());
+    assert_eq!(sig("EW"), TurnSignal::None);
+    assert_eq!(sig("WE"), TurnSignal::None);
+    assert_eq!(sig("ES"), TurnSignal::Left);
+    assert_eq!(sig("WS"), TurnSignal::Right);
+    let mut perfect = Sensor::new(safeturn::scenario::SensorSpec::PERFECT).unwrap();
+    for id in ["EW", "ES", "WE", "WS"] {
+        let r = m.route_by_id(id).unwrap();
+        // On the approach lane, shared by the two routes of the arm.
+        let s = m.routes[r].stop_line_s - 10.0;
+        let (pos, heading) = m.routes[r].pose(s);
+        let truth = Car {
+            id: 1,
+            pos,
+            heading,
+            speed: 5.0,
+            route: Some((r, s)),
+        };
+        let mut hyps = Vec::new();
+        m.match_car_routes(pos, heading, &mut hyps);
+        assert_eq!(hyps.len(), 2, "{id}: the approach is shared by two routes");
+        let o = perfect.observe(&m, &scene(&m, vec![truth], vec![], vec![]));
+        let (seen, s_seen) = o.scene.cars[0].route.expect("route told by the signal");
+        assert_eq!(seen, r, "{id}");
+        assert!((s_seen - s).abs() < 1e-6);
+    }
 }

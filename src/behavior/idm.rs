@@ -24,10 +24,15 @@ pub fn idm_accel(p: &DriverParams, v: f64, v_des: f64, leader: Option<(f64, f64)
     a.clamp(-p.d_max, p.a_max)
 }
 
+/// A vehicle slower than this (m/s) within this distance (m) of its stop point holds its brake.
+const HOLD_SPEED: f64 = 0.1;
+const HOLD_TOLERANCE: f64 = 0.05;
+
 /// IDM braking towards a standing obstacle `dist` metres ahead of the front bumper, keeping
-/// `stop_margin` to it.
+/// `stop_margin` to it; a (nearly) standing vehicle at its stop point holds its brake.
 pub fn stop_accel(p: &DriverParams, v: f64, dist: f64) -> f64 {
-    if dist <= 0.0 {
+    // At the stop point: hold the brake (no creeping forward by rounding or noise).
+    if dist <= 0.0 || (v <= HOLD_SPEED && dist <= p.stop_margin + HOLD_TOLERANCE) {
         return -p.d_max;
     }
     let s_star = p.stop_margin + v * p.headway + v * v / (2.0 * (p.a_max * p.b_comf).sqrt());

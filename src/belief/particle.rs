@@ -116,6 +116,8 @@ struct PfTrack {
     particles: Vec<Particle>,
     weights: Vec<f64>,
     observed: bool,
+    /// The route the car's turn signal showed at its last detection.
+    signalled: Option<RouteId>,
 }
 
 /// A detection as the filter sees it.
@@ -124,6 +126,8 @@ struct Meas {
     pos: Vec2,
     heading: f64,
     speed: f64,
+    /// A car's route, when its turn signal tells it (see `sensor`).
+    route: Option<(RouteId, f64)>,
 }
 
 pub struct ParticleUpdater {
@@ -293,7 +297,10 @@ impl ParticleUpdater {
         let mut out = Vec::with_capacity(n);
         if is_car {
             let mut hyps = Vec::new();
-            map.match_car_routes(m.pos, m.heading, &mut hyps);
+            match m.route {
+                Some((route, s)) => hyps.push(crate::map::RouteMatch { route, s, t: 0.0 }),
+                None => map.match_car_routes(m.pos, m.heading, &mut hyps),
+            }
             if hyps.is_empty() {
                 // The nearest route, by lateral distance and heading.
                 let mut best: Option<(f64, RouteId, f64)> = None;
@@ -407,6 +414,7 @@ impl ParticleUpdater {
                 particles,
                 weights: vec![1.0 / n as f64; n],
                 observed: false,
+                signalled: None,
             });
         }
     }
@@ -522,6 +530,11 @@ impl ParticleUpdater {
                     if !line_of_sight(front, pos, &scene.obstacles) {
                         return 0.0;
                     }
+                    if let (Some((r, _)), Particle::Car { route, .. }) = (m.route, p)
+                        && r != *route
+                    {
+                        return 0.0; // the turn signal rules this route out
+                    }
                     let e = m.pos - pos;
                     (1.0 - fnr)
                         * gauss(e.x, sp)
@@ -606,12 +619,12 @@ impl ParticleUpdater {
             let p = &t.particles[i];
             let (pos, heading, speed) = Self::pose(map, p);
             match *p {
-                Particle::Car { .. } => cars.push(Some(Car {
+                Particle::Car { route, s, .. } => cars.push(Some(Car {
                     id: t.id,
                     pos,
                     heading,
                     speed,
-                    route: None,
+                    route: t.signalled.filter(|&r| r == route).map(|r| (r, s)),
                 })),
                 Particle::Ped {
                     crossing,
@@ -668,6 +681,7 @@ impl BeliefUpdater for ParticleUpdater {
                         pos: c.pos,
                         heading: c.heading,
                         speed: c.speed,
+                        route: c.route,
                     },
                 )
             })
@@ -679,6 +693,7 @@ impl BeliefUpdater for ParticleUpdater {
                         pos: p.pos,
                         heading: p.heading,
                         speed: p.speed,
+                        route: None,
                     },
                 )
             }))
@@ -693,6 +708,7 @@ impl BeliefUpdater for ParticleUpdater {
                 Some(i) => {
                     meas[i] = Some(m);
                     self.tracks[i].observed = true;
+                    self.tracks[i].signalled = m.route.map(|r| r.0);
                 }
                 None => {
                     // A new id: an empty track whose first update restarts from the detection.
@@ -704,6 +720,7 @@ impl BeliefUpdater for ParticleUpdater {
                         particles: Vec::new(),
                         weights: Vec::new(),
                         observed: true,
+                        signalled: m.route.map(|r| r.0),
                     });
                     meas.push(Some(m));
                 }

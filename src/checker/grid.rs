@@ -5,39 +5,107 @@ use serde::{Deserialize, Serialize};
 
 use crate::map::Map;
 
-/// A uniform 1-D grid from `lo` to `hi` with `n >= 2` points.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// A 1-D grid from `lo` to `hi` with `n >= 2` increasing points: uniform, or uniform between
+/// anchor points that must be nodes (where road users stop).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Axis {
     pub lo: f64,
     pub hi: f64,
     pub n: usize,
+    /// The points, when not uniform.
+    points: Option<Vec<f64>>,
 }
+
+/// Anchors closer than this to another node are merged into it (m).
+const ANCHOR_MERGE: f64 = 0.2;
 
 impl Axis {
     /// Points spaced at most `res` apart, both ends included.
     pub fn covering(lo: f64, hi: f64, res: f64) -> Self {
         let n = (((hi - lo) / res).ceil() as usize).max(1) + 1;
-        Axis { lo, hi, n }
+        Axis {
+            lo,
+            hi,
+            n,
+            points: None,
+        }
     }
 
-    pub fn step(&self) -> f64 {
+    /// Every anchor inside [lo, hi] is a node; the gaps between consecutive anchors (and the
+    /// ends) are split uniformly so that no two nodes are more than `res(x)` apart, where
+    /// `res` gives the wanted spacing at the gap's start.
+    pub fn anchored(lo: f64, hi: f64, anchors: &[f64], res: impl Fn(f64) -> f64) -> Self {
+        let mut knots: Vec<f64> = vec![lo];
+        let mut inner: Vec<f64> = anchors
+            .iter()
+            .copied()
+            .filter(|&a| a > lo && a < hi)
+            .collect();
+        inner.sort_by(f64::total_cmp);
+        for a in inner {
+            if a - knots[knots.len() - 1] >= ANCHOR_MERGE && hi - a >= ANCHOR_MERGE {
+                knots.push(a);
+            }
+        }
+        knots.push(hi);
+        let mut points = vec![lo];
+        for w in knots.windows(2) {
+            let k = (((w[1] - w[0]) / res(w[0])).ceil() as usize).max(1);
+            for j in 1..=k {
+                points.push(if j == k {
+                    w[1]
+                } else {
+                    w[0] + (w[1] - w[0]) * j as f64 / k as f64
+                });
+            }
+        }
+        Axis {
+            lo,
+            hi,
+            n: points.len(),
+            points: Some(points),
+        }
+    }
+
+    /// The nodes, in increasing order.
+    pub fn points(&self) -> Vec<f64> {
+        (0..self.n).map(|i| self.value(i)).collect()
+    }
+
+    fn step(&self) -> f64 {
         (self.hi - self.lo) / (self.n - 1) as f64
     }
 
     pub fn value(&self, i: usize) -> f64 {
-        if i + 1 == self.n {
-            self.hi
-        } else {
-            self.lo + i as f64 * self.step()
+        match &self.points {
+            Some(p) => p[i],
+            None if i + 1 == self.n => self.hi,
+            None => self.lo + i as f64 * self.step(),
         }
     }
 
     /// Linear interpolation weights of `x` (clamped to the axis): up to two (index, weight).
     pub fn weights(&self, x: f64) -> [(usize, f64); 2] {
-        let f = ((x - self.lo) / self.step()).clamp(0.0, (self.n - 1) as f64);
-        let i = (f.floor() as usize).min(self.n - 2);
-        let t = f - i as f64;
-        [(i, 1.0 - t), (i + 1, t)]
+        match &self.points {
+            None => {
+                let f = ((x - self.lo) / self.step()).clamp(0.0, (self.n - 1) as f64);
+                let i = (f.floor() as usize).min(self.n - 2);
+                let t = f - i as f64;
+                [(i, 1.0 - t), (i + 1, t)]
+            }
+            Some(p) => {
+                let x = x.clamp(self.lo, self.hi);
+                let i = p.partition_point(|&q| q <= x).clamp(1, self.n - 1) - 1;
+                let t = ((x - p[i]) / (p[i + 1] - p[i])).clamp(0.0, 1.0);
+                [(i, 1.0 - t), (i + 1, t)]
+            }
+        }
+    }
+
+    /// The two nodes around `x` (clamped): the cell that contains it.
+    pub fn cell(&self, x: f64) -> (usize, usize) {
+        let [(i, _), (j, _)] = self.weights(x);
+        (i, j)
     }
 }
 
@@ -50,20 +118,38 @@ pub struct Resolution {
     pub vel: f64,
     /// Position step of the pedestrian along its crossing path (m).
     pub ped_pos: f64,
+    /// Position step of the ego from its start to where its rear has left the last crossing
+    /// (m), and whether the places where road users stop are grid nodes: the ego's start,
+    /// crossing edges and conflict-zone boundaries, the pedestrians' kerbs.
+    pub junction_pos: f64,
+    pub stop_nodes: bool,
 }
 
 impl Resolution {
-    /// The paper's resolution (2 m, 2 m/s); pedestrians every 1 m on their 10 m paths.
+    /// The paper's resolution (2 m, 2 m/s; pedestrians every 1 m on their 10 m paths), with
+    /// the stopping points as nodes.
     pub const PAPER: Resolution = Resolution {
         pos: 2.0,
         vel: 2.0,
         ped_pos: 1.0,
+        junction_pos: 2.0,
+        stop_nodes: true,
     };
     /// A coarse grid for tests and quick looks.
     pub const COARSE: Resolution = Resolution {
         pos: 4.0,
         vel: 5.0,
         ped_pos: 2.5,
+        junction_pos: 4.0,
+        stop_nodes: true,
+    };
+    /// A very coarse uniform grid, small enough for explicit exports.
+    pub const TINY: Resolution = Resolution {
+        pos: 8.0,
+        vel: 5.0,
+        ped_pos: 5.0,
+        junction_pos: 8.0,
+        stop_nodes: false,
     };
 }
 
@@ -89,6 +175,22 @@ pub struct Grid {
     pub n_ped: usize,
 }
 
+/// Where a car of route `r` comes to rest when it waits (centre positions): before its stop
+/// line, before each conflict zone and before each crossing, `margin` short of the point.
+pub fn car_stop_points(map: &Map, r: crate::map::RouteId, margin: f64) -> Vec<f64> {
+    let route = &map.routes[r];
+    let half = map.vtypes.car.length / 2.0;
+    let mut pts = vec![route.stop_line_s - half - margin];
+    pts.extend(route.foes.iter().map(|c| c.start - margin));
+    pts.extend(
+        route
+            .crossings
+            .iter()
+            .map(|c| c.s - c.half_extent - half - margin),
+    );
+    pts
+}
+
 /// A decoded grid state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GridState {
@@ -101,28 +203,73 @@ pub struct GridState {
 }
 
 impl Grid {
-    pub fn new(map: &Map, res: Resolution, speed_limit: f64) -> Self {
+    /// The grid for these behaviour parameters (speed limit; the gap the cars' drivers keep
+    /// before a stop point, their resting place when waiting, so waiting cars sit on nodes).
+    pub fn new(map: &Map, res: Resolution, params: &crate::params::Params) -> Self {
+        let (speed_limit, stop_margin) = (params.speed_limit, params.car.stop_margin);
         let ego = map.ego();
-        let start = ego.stop_line_s - map.vtypes.ego.length / 2.0;
-        let ego_s = Axis::covering(start, ego.window_exit_s, res.pos);
+        let half = map.vtypes.ego.length / 2.0;
+        let start = ego.stop_line_s - half;
+        let junction_end = ego
+            .crossings
+            .iter()
+            .map(|c| c.s + c.half_extent + half)
+            .fold(ego.junction_exit_s, f64::max);
+        let ego_s = if res.stop_nodes {
+            let mut anchors = vec![junction_end];
+            for c in &ego.foes {
+                anchors.extend([c.start, c.end]);
+            }
+            for c in &ego.crossings {
+                anchors.extend([c.s - c.half_extent - half, c.s + c.half_extent + half]);
+            }
+            Axis::anchored(start, ego.window_exit_s, &anchors, |x| {
+                if x < junction_end - 1e-9 {
+                    res.junction_pos
+                } else {
+                    res.pos
+                }
+            })
+        } else {
+            Axis::covering(start, ego.window_exit_s, res.pos)
+        };
         let speed = Axis::covering(0.0, speed_limit, res.vel);
         let car_s: Vec<Axis> = map
             .car_routes
             .iter()
             .map(|&r| {
-                Axis::covering(
-                    map.routes[r].window_entry_s,
-                    map.routes[r].window_exit_s,
-                    res.pos,
-                )
+                let route = &map.routes[r];
+                if res.stop_nodes {
+                    Axis::anchored(
+                        route.window_entry_s,
+                        route.window_exit_s,
+                        &car_stop_points(map, r, stop_margin),
+                        |_| res.pos,
+                    )
+                } else {
+                    Axis::covering(route.window_entry_s, route.window_exit_s, res.pos)
+                }
             })
             .collect();
+        let ped_len = map.vtypes.ped.length;
         let ped_s: Vec<Axis> = map
             .crossings
             .iter()
             .flat_map(|c| {
-                let a = Axis::covering(0.0, c.path.length(), res.ped_pos);
-                [a, a]
+                let len = c.path.length();
+                if res.stop_nodes {
+                    // The kerb where a pedestrian waits: half its length before the road.
+                    let step = |_| res.ped_pos;
+                    let kerb_fwd = c.road_start - ped_len / 2.0;
+                    let kerb_back = c.road_end + ped_len / 2.0;
+                    [
+                        Axis::anchored(0.0, len, &[kerb_fwd, c.road_start, c.road_end], step),
+                        Axis::anchored(0.0, len, &[kerb_back, c.road_start, c.road_end], step),
+                    ]
+                } else {
+                    let a = Axis::covering(0.0, len, res.ped_pos);
+                    [a.clone(), a]
+                }
             })
             .collect();
         let mut car_offset = Vec::new();
@@ -261,11 +408,7 @@ mod tests {
 
     #[test]
     fn axis_weights_interpolate_and_clamp() {
-        let a = Axis {
-            lo: 0.0,
-            hi: 10.0,
-            n: 6,
-        };
+        let a = Axis::covering(0.0, 10.0, 2.0);
         assert_eq!(a.weights(3.0), [(1, 0.5), (2, 0.5)]);
         assert_eq!(a.weights(-5.0), [(0, 1.0), (1, 0.0)]);
         assert_eq!(a.weights(10.0), [(4, 0.0), (5, 1.0)]);
@@ -276,9 +419,54 @@ mod tests {
     }
 
     #[test]
+    fn anchored_axis_keeps_anchors_and_spacing() {
+        let a = Axis::anchored(0.0, 10.0, &[1.5, 1.6, 8.5, 12.0], |x| {
+            if x < 5.0 { 1.0 } else { 2.0 }
+        });
+        let p = a.points();
+        assert_eq!(p.first(), Some(&0.0));
+        assert_eq!(p.last(), Some(&10.0));
+        assert!(p.contains(&1.5) && p.contains(&8.5), "{p:?}");
+        assert!(!p.contains(&1.6), "anchors within 0.2 m merge: {p:?}");
+        for w in p.windows(2) {
+            let gap = w[1] - w[0];
+            assert!(
+                gap > 0.0 && gap <= if w[0] < 5.0 { 1.0 } else { 2.0 } + 1e-12,
+                "{p:?}"
+            );
+        }
+        assert_eq!(
+            a.weights(1.5)[0],
+            (p.iter().position(|&x| x == 1.5).unwrap(), 1.0)
+        );
+        let [(i, wi), (j, wj)] = a.weights(9.0);
+        assert!((wi * p[i] + wj * p[j] - 9.0).abs() < 1e-12 && (wi + wj - 1.0).abs() < 1e-12);
+        assert_eq!(a.weights(-3.0), [(0, 1.0), (1, 0.0)]);
+    }
+
+    #[test]
+    fn paper_grid_has_the_stopping_points_as_nodes() {
+        let map = Map::load_default().unwrap();
+        let g = Grid::new(&map, Resolution::PAPER, &crate::params::Params::default());
+        let ego = map.ego();
+        let half = map.vtypes.ego.length / 2.0;
+        let nodes = g.ego_s.points();
+        let near = |x: f64| nodes.iter().any(|&n| (n - x).abs() <= ANCHOR_MERGE);
+        assert_eq!(nodes[0], ego.stop_line_s - half);
+        for c in &ego.foes {
+            assert!(
+                near(c.start) && near(c.end),
+                "zone {c:?} not resolved: {nodes:?}"
+            );
+        }
+        let kerb = map.crossings[0].road_start - map.vtypes.ped.length / 2.0;
+        assert!(g.ped_s[0].points().contains(&kerb));
+    }
+
+    #[test]
     fn indices_round_trip() {
         let map = Map::load_default().unwrap();
-        let g = Grid::new(&map, Resolution::COARSE, 10.0);
+        let g = Grid::new(&map, Resolution::COARSE, &crate::params::Params::default());
         for st in (0..g.n_states()).step_by(97) {
             let d = g.decode(st);
             let e = g.ego_index(d.ego_s, d.ego_v);

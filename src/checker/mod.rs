@@ -10,6 +10,7 @@
 pub mod explicit;
 pub mod grid;
 pub mod model;
+pub mod shield;
 pub mod table;
 pub mod validate;
 

@@ -105,7 +105,7 @@ impl Model {
         checker: &CheckerParams,
         progress: &indicatif::ProgressBar,
     ) -> Self {
-        let grid = Grid::new(map, checker.res, params.speed_limit);
+        let grid = Grid::new(map, checker.res, params);
         let model_params = Params {
             dt: checker.dt,
             ..*params
@@ -314,7 +314,7 @@ impl Model {
         match d.ped {
             None => sc.ped.extend_from_slice(&self.ped_birth),
             Some((k, dir, is)) => {
-                let axis = g.ped_s[2 * k + dir];
+                let axis = &g.ped_s[2 * k + dir];
                 let sign = if dir == 0 { 1.0 } else { -1.0 };
                 let s = axis.value(is) + sign * f64::from(self.ped_speed[st]) * dt;
                 if s < axis.lo - 1e-9 || s > axis.hi + 1e-9 {

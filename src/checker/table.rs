@@ -18,8 +18,8 @@ use crate::seed::fnv1a;
 const MAGIC: &[u8; 12] = b"SAFETURN-PS\0";
 pub const FORMAT_VERSION: u32 = 1;
 /// Version of the transition model; bump it whenever the model's semantics change so cached
-/// tables are rebuilt (2: collisions swept along each step).
-pub const MODEL_VERSION: u32 = 2;
+/// tables are rebuilt (2: collisions swept along each step; 3: stopping points as nodes).
+pub const MODEL_VERSION: u32 = 3;
 const SCALE: f64 = 65535.0;
 
 /// Rounds down, so stored values stay lower bounds.
@@ -229,7 +229,7 @@ impl PsTable {
         if pos != bytes.len() {
             return Err(bad("trailing bytes".into()));
         }
-        let grid = Grid::new(map, meta.checker.res, meta.params.speed_limit);
+        let grid = Grid::new(map, meta.checker.res, &meta.params);
         PsTable::new(meta, grid, q)
     }
 
@@ -241,7 +241,7 @@ impl PsTable {
         checker: &CheckerParams,
         show: bool,
     ) -> Result<(Self, bool)> {
-        let grid = Grid::new(map, checker.res, params.speed_limit);
+        let grid = Grid::new(map, checker.res, params);
         let expected = TableMeta::new(map, params, checker, &grid, None)?;
         let path = dir.join(format!("ps-{}.bin", expected.key()));
         if path.exists() {
@@ -258,7 +258,7 @@ impl PsTable {
         params: &Params,
         checker: &CheckerParams,
     ) -> Result<std::path::PathBuf> {
-        let grid = Grid::new(map, checker.res, params.speed_limit);
+        let grid = Grid::new(map, checker.res, params);
         let expected = TableMeta::new(map, params, checker, &grid, None)?;
         Ok(dir.join(format!("ps-{}.bin", expected.key())))
     }

@@ -197,6 +197,17 @@ pub struct Junction {
     pub shape: Vec<Vec2>,
 }
 
+/// The blinker a car shows for its turn at the junction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TurnSignal {
+    None,
+    Left,
+    Right,
+}
+
+/// A heading change larger than this (rad) across the junction is a turn that is signalled.
+const TURN_SIGNAL_ANGLE: f64 = std::f64::consts::FRAC_PI_6;
+
 /// A vehicle position matched to a route: the hypotheses for an observed car.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RouteMatch {
@@ -879,6 +890,39 @@ impl Map {
                 s: f.s,
                 t: f.t,
             });
+        }
+    }
+
+    /// The turn a car of `route` signals: its heading change from the approach lane to the exit
+    /// lane (left positive), as SUMO's drivers set their blinkers.
+    pub fn turn_signal(&self, route: RouteId) -> TurnSignal {
+        let r = &self.routes[route];
+        let turn = wrap_angle(
+            r.path.heading_at(r.junction_exit_s + 1.0) - r.path.heading_at(r.stop_line_s - 1.0),
+        );
+        if turn > TURN_SIGNAL_ANGLE {
+            TurnSignal::Left
+        } else if turn < -TURN_SIGNAL_ANGLE {
+            TurnSignal::Right
+        } else {
+            TurnSignal::None
+        }
+    }
+
+    /// The one car route compatible with a pose and a turn signal, with the pose's arc length
+    /// on it; `None` when the pose and signal leave several routes (or none).
+    pub fn route_from_signal(
+        &self,
+        pos: Vec2,
+        heading: f64,
+        signal: TurnSignal,
+    ) -> Option<(RouteId, f64)> {
+        let mut hyps = Vec::new();
+        self.match_car_routes(pos, heading, &mut hyps);
+        let mut it = hyps.iter().filter(|h| self.turn_signal(h.route) == signal);
+        match (it.next(), it.next()) {
+            (Some(h), None) => Some((h.route, h.s)),
+            _ => None,
         }
     }
 

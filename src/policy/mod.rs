@@ -15,6 +15,7 @@ use crate::rl::model::QNet;
 use crate::behavior::{Agent, SceneIndex, driver_accel};
 use crate::belief::{Belief, Qmdp};
 use crate::checker::SharedTable;
+use crate::checker::shield::ShieldKind;
 use crate::error::{Error, Result};
 use crate::map::Map;
 use crate::params::Params;
@@ -66,6 +67,51 @@ pub struct PolicyContext {
     pub rl: Option<Arc<QNet>>,
     /// How the belief-based policies weigh the belief's hypotheses.
     pub qmdp: Qmdp,
+    /// The masked policies' shield.
+    pub shield: ShieldKind,
+    /// Steps each decision is held; `None`: the table's model step for the masked policies,
+    /// the training's action repeat for plain RL.
+    pub decision_steps: Option<u32>,
+}
+
+/// Holds a policy's decision for a number of simulation steps: the table's P_S(s, a) means
+/// "hold a for one model step (0.5 s)", and the networks were trained with that repeat.
+#[derive(Debug, Clone, Copy)]
+pub struct Hold {
+    pub period: u32,
+    left: u32,
+    action: usize,
+}
+
+impl Hold {
+    pub fn new(period: u32) -> Self {
+        Hold {
+            period: period.max(1),
+            left: 0,
+            action: 0,
+        }
+    }
+
+    /// The steps one model step of the table lasts in simulation steps.
+    pub fn of_table(table: &SharedTable) -> u32 {
+        (table.meta.checker.dt / table.meta.params.dt)
+            .round()
+            .max(1.0) as u32
+    }
+
+    pub fn reset(&mut self) {
+        self.left = 0;
+    }
+
+    /// The held action, or a new decision when the hold is over.
+    pub fn next(&mut self, decide: impl FnOnce() -> usize) -> usize {
+        if self.left == 0 {
+            self.action = decide();
+            self.left = self.period;
+        }
+        self.left -= 1;
+        self.action
+    }
 }
 
 impl PolicyKind {
@@ -138,11 +184,25 @@ impl PolicyKind {
         };
         Ok(match self {
             PolicyKind::RuleBased => Box::new(RuleBased),
-            PolicyKind::SafeRuleBased => Box::new(SafeRuleBased::new(table()?, ctx.qmdp)),
-            PolicyKind::SafeRl => {
-                Box::new(DecomposedQ::safe(net(&ctx.safe_rl)?, table()?).with_qmdp(ctx.qmdp))
+            PolicyKind::SafeRuleBased => {
+                let t = table()?;
+                let steps = ctx.decision_steps.unwrap_or_else(|| Hold::of_table(&t));
+                Box::new(SafeRuleBased::new(t, ctx.qmdp, ctx.shield).with_hold(steps))
             }
-            PolicyKind::Rl => Box::new(DecomposedQ::plain(net(&ctx.rl)?).with_qmdp(ctx.qmdp)),
+            PolicyKind::SafeRl => {
+                let t = table()?;
+                let steps = ctx.decision_steps.unwrap_or_else(|| Hold::of_table(&t));
+                Box::new(
+                    DecomposedQ::safe(net(&ctx.safe_rl)?, t, ctx.shield)
+                        .with_qmdp(ctx.qmdp)
+                        .with_hold(steps),
+                )
+            }
+            PolicyKind::Rl => {
+                let n = net(&ctx.rl)?;
+                let steps = ctx.decision_steps.unwrap_or_else(|| n.action_repeat());
+                Box::new(DecomposedQ::plain(n).with_qmdp(ctx.qmdp).with_hold(steps))
+            }
         })
     }
 }

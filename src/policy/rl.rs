@@ -4,15 +4,18 @@
 //! (from the table) are averaged over the tracks' hypotheses (QMDP) and fused with an
 //! element-wise min over the pairs ([`Belief::qmdp_min`]).
 //!
-//! - safe RL: argmax of the fused Q over A_safe = {a : fused P_S(a) > λ}, the safest action
-//!   when A_safe is empty;
+//! - safe RL: argmax of the fused Q over the actions the shield allows
+//!   (`checker::shield`: the remaining risk budget by default);
 //! - RL: argmax of the fused Q, no mask.
+//!
+//! Both hold each decision for the table's model step / the training's action repeat.
 
 use std::sync::Arc;
 
-use super::Policy;
+use super::{Hold, Policy};
 use crate::belief::{Belief, Qmdp};
-use crate::checker::{SharedTable, safe_actions};
+use crate::checker::SharedTable;
+use crate::checker::shield::{Shield, ShieldKind};
 use crate::map::Map;
 use crate::params::Params;
 use crate::rl::features::features;
@@ -78,22 +81,29 @@ pub struct DecomposedQ {
     pub net: Arc<QNet>,
     pub table: Option<SharedTable>,
     pub qmdp: Qmdp,
+    pub shield: Option<Shield>,
+    hold: Hold,
 }
 
 impl DecomposedQ {
-    pub fn safe(net: Arc<QNet>, table: SharedTable) -> Self {
+    pub fn safe(net: Arc<QNet>, table: SharedTable, shield: ShieldKind) -> Self {
+        let threshold = table.meta.checker.threshold;
         DecomposedQ {
             net,
+            hold: Hold::new(Hold::of_table(&table)),
             table: Some(table),
             qmdp: Qmdp::default(),
+            shield: Some(Shield::new(shield, threshold)),
         }
     }
 
     pub fn plain(net: Arc<QNet>) -> Self {
         DecomposedQ {
+            hold: Hold::new(net.action_repeat()),
             net,
             table: None,
             qmdp: Qmdp::default(),
+            shield: None,
         }
     }
 
@@ -102,18 +112,19 @@ impl DecomposedQ {
         self
     }
 
-    /// The chosen action with the fused Q, the fused P_S (all 1 without a table) and A_safe, on
-    /// a certain scene.
-    pub fn decide(&self, map: &Map, scene: &Scene) -> (usize, [f32; 4], [f64; 4], [bool; 4]) {
+    pub fn with_hold(mut self, steps: u32) -> Self {
+        self.hold = Hold::new(steps);
+        self
+    }
+
+    /// One decision on a certain scene: the chosen action with the fused Q, the fused P_S
+    /// (all 1 without a table) and the allowed set (charged to the shield).
+    pub fn decide(&mut self, map: &Map, scene: &Scene) -> (usize, [f32; 4], [f64; 4], [bool; 4]) {
         self.decide_belief(map, &Belief::new(scene.clone()))
     }
 
-    /// The same over a belief: QMDP over each track's hypotheses, min over the pairs.
-    pub fn decide_belief(
-        &self,
-        map: &Map,
-        belief: &Belief,
-    ) -> (usize, [f32; 4], [f64; 4], [bool; 4]) {
+    /// Fused Q and P_S over a belief: QMDP over each track's hypotheses, min over the pairs.
+    pub fn values(&self, map: &Map, belief: &Belief) -> ([f32; 4], [f64; 4]) {
         let scene = belief.most_likely();
         let ego = &scene.ego;
         let fused = belief.qmdp_min::<8>(self.qmdp, |c, p| {
@@ -131,11 +142,25 @@ impl DecomposedQ {
         });
         let q = std::array::from_fn(|a| fused[a] as f32);
         let ps = std::array::from_fn(|a| fused[4 + a]);
-        let mask = match &self.table {
-            Some(t) => safe_actions(&ps, t.meta.checker.threshold),
+        (q, ps)
+    }
+
+    /// One decision over a belief (see [`DecomposedQ::decide`]).
+    pub fn decide_belief(
+        &mut self,
+        map: &Map,
+        belief: &Belief,
+    ) -> (usize, [f32; 4], [f64; 4], [bool; 4]) {
+        let (q, ps) = self.values(map, belief);
+        let mask = match &mut self.shield {
+            Some(s) => s.allowed(&ps),
             None => [true; 4],
         };
-        (masked_argmax(&q, &mask), q, ps, mask)
+        let a = masked_argmax(&q, &mask);
+        if let Some(s) = &mut self.shield {
+            s.commit(&ps, a);
+        }
+        (a, q, ps, mask)
     }
 }
 
@@ -148,7 +173,17 @@ impl Policy for DecomposedQ {
         }
     }
 
+    fn reset(&mut self, _seed: u64) {
+        if let Some(s) = &mut self.shield {
+            s.reset();
+        }
+        self.hold.reset();
+    }
+
     fn act(&mut self, map: &Map, _params: &Params, belief: &Belief) -> usize {
-        self.decide_belief(map, belief).0
+        let mut hold = self.hold;
+        let a = hold.next(|| self.decide_belief(map, belief).0);
+        self.hold = hold;
+        a
     }
 }

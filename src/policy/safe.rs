@@ -1,27 +1,69 @@
-//! The safe rule-based policy (paper §IV-B): the rule-based action when the model checker
-//! deems it safe, otherwise the safest action. P_S is taken over the belief (QMDP over its
-//! hypotheses, then the min over the decomposed scenes: `PsTable::ps_belief`).
+//! The safe rule-based policy (paper §IV-B): the rule-based action when the shield allows it,
+//! otherwise the safest allowed action. P_S is taken over the belief (QMDP over its
+//! hypotheses, then the min over the decomposed scenes: `PsTable::ps_belief`); decisions are
+//! held for the table's model step.
 
-use super::{Policy, RuleBased};
+use super::{Hold, Policy, RuleBased};
 use crate::belief::{Belief, Qmdp};
-use crate::checker::{SharedTable, safe_actions, safest_action};
+use crate::checker::SharedTable;
+use crate::checker::shield::{Shield, ShieldKind};
 use crate::map::Map;
 use crate::params::Params;
 
 pub struct SafeRuleBased {
     pub table: SharedTable,
     pub qmdp: Qmdp,
+    pub shield: Shield,
+    hold: Hold,
     rule: RuleBased,
 }
 
 impl SafeRuleBased {
-    pub fn new(table: SharedTable, qmdp: Qmdp) -> Self {
+    pub fn new(table: SharedTable, qmdp: Qmdp, shield: ShieldKind) -> Self {
+        let threshold = table.meta.checker.threshold;
         SafeRuleBased {
+            hold: Hold::new(Hold::of_table(&table)),
             table,
             qmdp,
+            shield: Shield::new(shield, threshold),
             rule: RuleBased,
         }
     }
+
+    pub fn with_hold(mut self, steps: u32) -> Self {
+        self.hold = Hold::new(steps);
+        self
+    }
+
+    /// One decision: (action, P_S, allowed set).
+    pub fn decide(
+        &mut self,
+        map: &Map,
+        params: &Params,
+        belief: &Belief,
+    ) -> (usize, [f64; 4], [bool; 4]) {
+        let a = self.rule.act(map, params, belief);
+        let ps = self.table.ps_belief(map, belief, self.qmdp);
+        let allowed = self.shield.allowed(&ps);
+        let chosen = if allowed[a] {
+            a
+        } else {
+            safest_allowed(&ps, &allowed)
+        };
+        self.shield.commit(&ps, chosen);
+        (chosen, ps, allowed)
+    }
+}
+
+/// The allowed action with the highest P_S (the fastest among ties).
+pub fn safest_allowed(ps: &[f64; 4], allowed: &[bool; 4]) -> usize {
+    let mut best: Option<usize> = None;
+    for a in 0..4 {
+        if allowed[a] && best.is_none_or(|b| ps[a] >= ps[b]) {
+            best = Some(a);
+        }
+    }
+    best.unwrap_or_else(|| crate::checker::safest_action(ps))
 }
 
 impl Policy for SafeRuleBased {
@@ -29,13 +71,15 @@ impl Policy for SafeRuleBased {
         "safe-rule-based"
     }
 
+    fn reset(&mut self, _seed: u64) {
+        self.shield.reset();
+        self.hold.reset();
+    }
+
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
-        let a = self.rule.act(map, params, belief);
-        let ps = self.table.ps_belief(map, belief, self.qmdp);
-        if safe_actions(&ps, self.table.meta.checker.threshold)[a] {
-            a
-        } else {
-            safest_action(&ps)
-        }
+        let mut hold = self.hold;
+        let a = hold.next(|| self.decide(map, params, belief).0);
+        self.hold = hold;
+        a
     }
 }

@@ -21,7 +21,8 @@ use super::mlp::{BackScratch, Mlp, Q_LAYERS, Tape};
 use super::model::QNet;
 use super::replay::{PerParams, Replay, Transition};
 use crate::belief::UpdaterKind;
-use crate::checker::{SharedTable, safe_actions};
+use crate::checker::SharedTable;
+use crate::checker::shield::{Shield, ShieldKind};
 use crate::error::{Error, Result};
 use crate::eval::{self, EvalRecord};
 use crate::map::Map;
@@ -172,6 +173,10 @@ pub struct CanonicalEnv {
     map: Arc<Map>,
     params: Params,
     table: Option<SharedTable>,
+    /// The masked agent's shield (the same rule as in evaluation), and the P_S of the
+    /// current state, charged when the action is taken.
+    shield: Option<Shield>,
+    ps: [f64; 4],
     repeat: u32,
     obs: Scene,
 }
@@ -186,12 +191,17 @@ impl CanonicalEnv {
     ) -> Result<Self> {
         let sc = Scenario::canonical(birth);
         let sensor = Sensor::new(sc.sensor)?;
+        let shield = table
+            .as_ref()
+            .map(|t| Shield::new(ShieldKind::default(), t.meta.checker.threshold));
         Ok(CanonicalEnv {
             world: MirrorWorld::new(map.clone(), params, sc),
             sensor,
             map,
             params,
             table,
+            shield,
+            ps: [1.0; 4],
             repeat,
             obs: crate::belief::Belief::empty().most_likely().clone(),
         })
@@ -200,6 +210,9 @@ impl CanonicalEnv {
     pub fn reset(&mut self, seed: u64) -> Result<()> {
         self.world.reset(seed)?;
         self.sensor.reset(seed);
+        if let Some(s) = &mut self.shield {
+            s.reset();
+        }
         self.observe();
         Ok(())
     }
@@ -208,19 +221,26 @@ impl CanonicalEnv {
         self.obs = self.sensor.observe(&self.map, self.world.scene()).scene;
     }
 
-    /// The current 12-D features and allowed actions.
-    pub fn state(&self) -> ([f32; N_FEATURES], [bool; 4]) {
+    /// The current 12-D features and the actions the shield allows (call once per decision).
+    pub fn state(&mut self) -> ([f32; N_FEATURES], [bool; 4]) {
         let s = &self.obs;
         let x = features(&self.map, &s.ego, s.cars.first(), s.pedestrians.first());
-        let mask = match &self.table {
-            Some(t) => safe_actions(&t.ps_scene(&self.map, s), t.meta.checker.threshold),
-            None => [true; 4],
+        let mask = match (&self.table, &mut self.shield) {
+            (Some(t), Some(sh)) => {
+                self.ps = t.ps_scene(&self.map, s);
+                sh.allowed(&self.ps)
+            }
+            _ => [true; 4],
         };
         (x, mask)
     }
 
-    /// Holds the action for `repeat` steps (or until the episode ends).
+    /// Holds the action for `repeat` steps (or until the episode ends), charging it to the
+    /// shield.
     pub fn step(&mut self, action: usize) -> Result<Outcome> {
+        if let Some(sh) = &mut self.shield {
+            sh.commit(&self.ps, action);
+        }
         let accel = self.params.ego_actions[action];
         for _ in 0..self.repeat {
             if self.world.step(accel)?.is_terminal() {
@@ -253,7 +273,7 @@ pub fn evaluate_net(
                 table: table.cloned(),
                 safe_rl: Some(net),
                 rl: None,
-                qmdp: Default::default(),
+                ..Default::default()
             },
         )
     } else {
@@ -263,7 +283,7 @@ pub fn evaluate_net(
                 table: None,
                 safe_rl: None,
                 rl: Some(net),
-                qmdp: Default::default(),
+                ..Default::default()
             },
         )
     };

@@ -65,6 +65,14 @@ impl QNet {
     }
 
     /// Q-values of one 12-D input.
+    /// Steps each decision was held in training (`action_repeat`; 1 if not recorded).
+    pub fn action_repeat(&self) -> u32 {
+        self.training
+            .get("action_repeat")
+            .and_then(serde_json::Value::as_u64)
+            .map_or(1, |r| r.max(1) as u32)
+    }
+
     pub fn q(&self, x: &[f32; N_FEATURES]) -> [f32; 4] {
         let mut out = [0f32; 4];
         self.mlp.forward1(x, &mut out);

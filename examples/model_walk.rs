@@ -1,0 +1,142 @@
+//! Random walks in the checker's discrete model from one grid state, the ego following the
+//! table's safest action: where does the model put its failure mass? Prints the outcome rates
+//! and the last states of a few failing walks.
+//!
+//! cargo run --release --example model_walk -- EGO_S EGO_V [ROUTE CAR_S CAR_V] [WALKS]
+
+use std::sync::Arc;
+
+use rand::RngExt;
+use safeturn::checker::table::dequantize;
+use safeturn::checker::{CheckerParams, Model, PsTable, Scratch, safest_action};
+use safeturn::map::Map;
+use safeturn::params::Params;
+use safeturn::seed::{Stream, rng};
+
+fn pick(r: &mut impl RngExt, items: &[(usize, f64)]) -> usize {
+    let total: f64 = items.iter().map(|x| x.1).sum();
+    let mut u = r.random::<f64>() * total;
+    for &(i, w) in items {
+        if u < w {
+            return i;
+        }
+        u -= w;
+    }
+    items.last().map_or(0, |x| x.0)
+}
+
+fn main() -> safeturn::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let num = |i: usize, d: f64| -> f64 { args.get(i).and_then(|a| a.parse().ok()).unwrap_or(d) };
+    let map = Arc::new(Map::load_default()?);
+    let params = Params::default();
+    let checker = CheckerParams::default();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cache");
+    let (t, _) = PsTable::load_or_build(&dir, &map, &params, &checker, true)?;
+    let model = Model::build(&map, &params, &checker, &indicatif::ProgressBar::hidden());
+    let g = &model.grid;
+    let mut w = Vec::new();
+    g.ego_weights(num(0, 41.0), num(1, 0.0), &mut w);
+    let e0 = w.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
+    let mut cw = Vec::new();
+    if let Some(route) = args.get(2) {
+        let r = map.route_by_id(route).expect("route");
+        let slot = map
+            .car_routes
+            .iter()
+            .position(|&x| x == r)
+            .expect("car route");
+        g.car_weights(slot, num(3, 30.0), num(4, 5.0), 1.0, &mut cw);
+    } else {
+        cw.push((g.car_absent(), 1.0));
+    }
+    let c0 = cw.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
+    let start = g.state(e0, c0, g.ped_absent());
+    let walks = num(5, 2000.0) as u64;
+    let mut r = rng(7, Stream::World);
+    let mut sc = Scratch::default();
+    let (mut goals, mut colls, mut stuck, mut shown) = (0, 0, 0, 0);
+    let describe = |st: usize| {
+        let d = g.decode(st);
+        let car = d.car.map(|(slot, i, j)| {
+            format!(
+                "{}@{:.1} v{:.0}",
+                map.routes[map.car_routes[slot]].id,
+                g.car_s[slot].value(i),
+                g.speed.value(j)
+            )
+        });
+        let ped = d.ped.map(|(k, dir, i)| {
+            format!(
+                "{}/{dir}@{:.1}",
+                map.crossings[k].id,
+                g.ped_s[2 * k + dir].value(i)
+            )
+        });
+        let row: Vec<f64> = t.row(st).iter().map(|&q| dequantize(q)).collect();
+        format!(
+            "ego {:.2} v{:.0} car {car:?} ped {ped:?} P_S {row:.3?}",
+            g.ego_s.value(d.ego_s),
+            g.speed.value(d.ego_v)
+        )
+    };
+    println!("start {}", describe(start));
+    for _ in 0..walks {
+        let mut st = start;
+        let mut path = vec![st];
+        let mut done = None;
+        for _ in 0..400 {
+            if let Some(v) = model.terminal_value(st) {
+                done = Some(v);
+                break;
+            }
+            let row: [f64; 4] = std::array::from_fn(|a| dequantize(t.row(st)[a]));
+            let a = safest_action(&row);
+            model.successors(st, &mut sc);
+            let e = pick(&mut r, &sc.ego[a]);
+            let k = {
+                let weights: Vec<(usize, f64)> = (0..sc.car_split.len() - 1)
+                    .map(|k| {
+                        let s: f64 = sc.car[sc.car_split[k]..sc.car_split[k + 1]]
+                            .iter()
+                            .map(|x| x.1)
+                            .sum();
+                        (k, s)
+                    })
+                    .collect();
+                pick(&mut r, &weights)
+            };
+            if (sc.swept >> (3 * a + k)) & 1 == 1 {
+                done = Some(-1.0);
+                break;
+            }
+            let c = pick(&mut r, &sc.car[sc.car_split[k]..sc.car_split[k + 1]]);
+            let p = pick(&mut r, &sc.ped);
+            st = g.state(e, c, p);
+            path.push(st);
+        }
+        match done {
+            Some(v) if v > 0.5 => goals += 1,
+            Some(_) => {
+                colls += 1;
+                if shown < 4 {
+                    shown += 1;
+                    println!(
+                        "-- failing walk ({}):",
+                        if done == Some(-1.0) {
+                            "swept"
+                        } else {
+                            "collision state"
+                        }
+                    );
+                    for &s in path.iter().rev().take(8).rev() {
+                        println!("   {}", describe(s));
+                    }
+                }
+            }
+            None => stuck += 1,
+        }
+    }
+    println!("{walks} walks: goal {goals}, collision {colls}, no end in 400 steps {stuck}");
+    Ok(())
+}
