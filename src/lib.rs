@@ -12,6 +12,7 @@ pub mod belief;
 pub mod checker;
 pub mod error;
 pub mod eval;
+pub mod fidelity;
 pub mod geometry;
 pub mod map;
 pub mod obstacles;
