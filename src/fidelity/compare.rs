@@ -25,7 +25,7 @@ pub mod tol {
     pub const GAP: f64 = 0.5;
     pub const EGO_WAIT: f64 = 1.0;
     /// Pedestrian speed on the road (m/s), time on the road (s), wait at the kerb (s).
-    pub const PED_SPEED: f64 = 0.1;
+    pub const PED_SPEED: f64 = 0.05;
     pub const PED_ROAD_TIME: f64 = 0.6;
     pub const PED_WAIT: f64 = 1.0;
     /// Fractions (rates, shares of encounters, of cars that stopped, …).

@@ -357,7 +357,8 @@ fn draw_pedestrians<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Grouped bars: per label, mirror and SUMO values in [0, 1].
+/// Grouped bars: per label, mirror (blue) and SUMO (red) values in [0, 1]; the labels are
+/// written above their bars.
 fn bars_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
@@ -365,26 +366,24 @@ fn bars_panel<DB: DrawingBackend>(
 ) -> Result<()> {
     let n = items.len().max(1);
     let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 16))
+        .caption(
+            format!("{title} (blue mirror, red SUMO)"),
+            ("sans-serif", 16),
+        )
         .margin(8)
-        .x_label_area_size(34)
+        .x_label_area_size(10)
         .y_label_area_size(44)
-        .build_cartesian_2d(0.0..n as f64, 0.0..1.1)
+        .build_cartesian_2d(0.0..n as f64, 0.0..1.25)
         .map_err(perr)?;
-    let labels: Vec<String> = items.iter().map(|i| i.0.clone()).collect();
     chart
         .configure_mesh()
         .disable_x_mesh()
+        .disable_x_axis()
         .light_line_style(WHITE.mix(0.0))
-        .x_labels(n)
-        .x_label_formatter(&|x| {
-            let i = x.floor() as usize;
-            labels.get(i).cloned().unwrap_or_default()
-        })
         .y_desc("share")
         .draw()
         .map_err(perr)?;
-    for (k, color, label) in [(0usize, MIRROR, "mirror"), (1, SUMO, "SUMO")] {
+    for (k, color) in [(0usize, MIRROR), (1, SUMO)] {
         let rects = items.iter().enumerate().filter_map(|(i, it)| {
             let y = if k == 0 { it.1 } else { it.2 };
             y.is_finite().then(|| {
@@ -392,19 +391,29 @@ fn bars_panel<DB: DrawingBackend>(
                 Rectangle::new([(x0, 0.0), (x0 + 0.35, y)], color.mix(0.8).filled())
             })
         });
-        chart
-            .draw_series(rects)
-            .map_err(perr)?
-            .label(label)
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.filled()));
+        chart.draw_series(rects).map_err(perr)?;
     }
+    let style = TextStyle::from(("sans-serif", 14).into_font()).pos(
+        plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Center,
+            plotters::style::text_anchor::VPos::Center,
+        ),
+    );
     chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.3))
-        .label_font(("sans-serif", 12))
-        .draw()
+        .draw_series(items.iter().enumerate().map(|(i, it)| {
+            let v = |x: f64| {
+                if x.is_finite() {
+                    format!("{x:.2}")
+                } else {
+                    "–".into()
+                }
+            };
+            Text::new(
+                format!("{}: {} / {}", it.0, v(it.1), v(it.2)),
+                (i as f64 + 0.5, 1.16),
+                style.clone(),
+            )
+        }))
         .map_err(perr)?;
     Ok(())
 }
