@@ -99,7 +99,8 @@ fn within(sc: &ScenarioReport, metrics: &[String], tol: f64) -> Vec<String> {
             "{} {m}: mirror {:.3} (n {}), sumo {:.3} (n {}), diff {:+.3} ± {:.3} (tolerance {tol})",
             sc.scenario, r.mirror.mean, r.mirror.n, r.sumo.mean, r.sumo.n, r.diff, r.diff_se
         );
-        if r.mirror.n >= 3 && r.sumo.n >= 3 && !(r.diff.abs() <= tol) {
+        let ok = r.diff.abs() <= tol; // false for a NaN difference
+        if r.mirror.n >= 3 && r.sumo.n >= 3 && !ok {
             bad.push(format!("{} {m}: diff {:+.3}", sc.scenario, r.diff));
         }
     }
