@@ -57,9 +57,14 @@ pub fn scenario_plots(sc: &ScenarioReport, dir: &Path) -> Result<Vec<PathBuf>> {
     let stem = |name: &str| dir.join(format!("{}_{name}", sc.scenario));
     let mut files = Vec::new();
     let title = format!("scenario {}", sc.scenario);
+    let routes = profile_routes(&sc.mirror.profiles, &sc.sumo.profiles).len();
     files.extend(both!(
         stem("speed_profiles"),
-        (1000, 760),
+        if routes <= 2 {
+            (1000, 420)
+        } else {
+            (1000, 760)
+        },
         draw_profiles,
         &title,
         &sc.mirror.profiles,
@@ -104,6 +109,18 @@ fn split_title<DB: DrawingBackend>(
     Ok(rest)
 }
 
+/// The routes with a speed profile in either world, sorted.
+fn profile_routes<'a>(mirror: &'a [Profile], sumo: &'a [Profile]) -> Vec<&'a str> {
+    let mut routes: Vec<&str> = mirror
+        .iter()
+        .chain(sumo)
+        .map(|p| p.route.as_str())
+        .collect();
+    routes.sort();
+    routes.dedup();
+    routes
+}
+
 fn draw_profiles<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
@@ -114,21 +131,13 @@ fn draw_profiles<DB: DrawingBackend>(
         root,
         &format!("{title}: car speed vs front bumper past the stop line (mean over cars)"),
     )?;
-    let mut routes: Vec<&str> = mirror
-        .iter()
-        .chain(sumo)
-        .map(|p| p.route.as_str())
-        .collect();
-    routes.sort();
-    routes.dedup();
-    let panels = area.split_evenly((2, 2));
-    for (panel, route) in panels
-        .iter()
-        .zip(routes.iter().chain(std::iter::repeat(&"")))
-    {
-        if route.is_empty() {
-            continue;
-        }
+    let routes = profile_routes(mirror, sumo);
+    let panels = area.split_evenly(if routes.len() <= 2 {
+        (1, routes.len().max(1))
+    } else {
+        (2, 2)
+    });
+    for (panel, route) in panels.iter().zip(&routes) {
         let mut chart = ChartBuilder::on(panel)
             .caption(format!("route {route}"), ("sans-serif", 17))
             .margin(8)
