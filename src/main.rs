@@ -538,21 +538,8 @@ enum Command {
     /// Run the same seeded episodes on the mirror and on SUMO and compare them behaviour by
     /// behaviour: prints a table, writes fidelity.json, table.txt and plots to --out.
     Fidelity {
-        /// a|b|c|d|e|all, or a comma-separated list.
-        #[arg(long, default_value = "all")]
-        scenario: String,
-        #[arg(long, default_value = "rule-based")]
-        policy: String,
-        #[arg(long, default_value = "previous")]
-        updater: String,
-        #[arg(id = "belief_models", long = "belief-models", default_value_os_t = default_models())]
-        models: PathBuf,
-        #[arg(long, default_value_t = 200)]
-        episodes: u64,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        #[arg(long, default_value = "docs/fidelity")]
-        out: PathBuf,
+        #[command(flatten)]
+        args: safeturn::fidelity::Args,
         #[command(flatten)]
         sumo: SumoArgs,
         #[command(flatten)]
@@ -777,29 +764,15 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Fidelity {
-            scenario,
-            policy,
-            updater,
-            models,
-            episodes,
-            seed,
-            out,
+            args,
             sumo,
             map,
             table,
         } => {
-            let pk = PolicyKind::parse(&policy)?;
-            let cfg = safeturn::fidelity::Config {
-                scenarios: Scenario::parse_list(&scenario)?,
-                policy: pk,
-                updater: UpdaterSpec::load(UpdaterKind::parse(&updater)?, &models)?,
-                episodes,
-                seed,
-                sumo: sumo.options()?,
-            };
+            let cfg = args.config(sumo.options()?)?;
             let map = Arc::new(map.load(&params)?);
-            let ctx = table.context(&map, &params, &[pk])?;
-            safeturn::fidelity::command(&map, &params, &cfg, &ctx, &out)
+            let ctx = table.context(&map, &params, &[cfg.policy])?;
+            safeturn::fidelity::command(&map, &params, &cfg, &ctx, &args.out)
         }
         Command::Run {
             world,

@@ -10,12 +10,12 @@ pub mod collect;
 pub mod compare;
 pub mod plot;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::belief::UpdaterSpec;
+use crate::belief::{UpdaterKind, UpdaterSpec};
 use crate::error::{Error, Result};
 use crate::eval::{Controller, run_episode};
 use crate::map::Map;
@@ -29,6 +29,51 @@ use crate::world::{MirrorWorld, World};
 
 pub use collect::{Collector, EpisodeData};
 pub use compare::{MetricRow, Profile, Stat, Verdict};
+
+/// The command line of `safeturn fidelity` (besides the SUMO, map and table options).
+#[derive(Debug, Clone, clap::Args)]
+pub struct Args {
+    /// a|b|c|d|e|all, or a comma-separated list.
+    #[arg(long, default_value = "all")]
+    pub scenario: String,
+    /// The ego's controller in both worlds.
+    #[arg(long, default_value = "rule-based")]
+    pub policy: String,
+    /// Belief updater the policy acts on: previous, ensemble or particle.
+    #[arg(long, default_value = "previous")]
+    pub updater: String,
+    /// Directory of the trained belief ensemble.
+    #[arg(id = "belief_models", long = "belief-models", default_value_os_t = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/belief"))]
+    pub models: PathBuf,
+    /// Episodes per scenario and world.
+    #[arg(long, default_value_t = 200)]
+    pub episodes: u64,
+    /// Run seed; episode seeds are derived from it as `eval` derives them.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output directory (fidelity.json, table.txt, plots).
+    #[arg(long, default_value = "docs/fidelity")]
+    pub out: PathBuf,
+}
+
+impl Args {
+    /// Parses the options (unknown scenario, policy or updater, zero episodes: an error).
+    pub fn config(&self, sumo: SumoOptions) -> Result<Config> {
+        if self.episodes == 0 {
+            return Err(Error::InvalidArgument(
+                "--episodes must be at least 1".into(),
+            ));
+        }
+        Ok(Config {
+            scenarios: Scenario::parse_list(&self.scenario)?,
+            policy: PolicyKind::parse(&self.policy)?,
+            updater: UpdaterSpec::load(UpdaterKind::parse(&self.updater)?, &self.models)?,
+            episodes: self.episodes,
+            seed: self.seed,
+            sumo,
+        })
+    }
+}
 
 /// What to run.
 #[derive(Debug, Clone)]
