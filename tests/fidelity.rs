@@ -174,14 +174,16 @@ fn ego_waits_alike_for_a_car_from_the_west() {
     // SUMO's junction semantics differ only for cars on the far lane (below).
     let Some(r) = report() else { return };
     let sc = scenario(r, "a");
-    let bad = within(
+    let mut bad = within(
         sc,
-        &[
-            "ego vs WE: car passes first".to_string(),
-            "ego vs WE: ego wait".to_string(),
-        ],
-        1.0,
+        &["ego vs WE: car passes first".to_string()],
+        fidelity::compare::tol::SHARE,
     );
+    bad.extend(within(
+        sc,
+        &["ego vs WE: ego wait".to_string()],
+        fidelity::compare::tol::EGO_WAIT,
+    ));
     assert!(bad.is_empty(), "{bad:?}");
 }
 
