@@ -594,3 +594,122 @@ impl<'m> Collector<'m> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Car, EgoState, OnCrossing, Pedestrian};
+
+    fn ego(map: &Map, s: f64, speed: f64) -> EgoState {
+        let (pos, heading) = map.ego().pose(s);
+        EgoState {
+            s,
+            speed,
+            pos,
+            heading,
+        }
+    }
+
+    fn car(map: &Map, id: EntityId, route: &str, s: f64, speed: f64) -> Car {
+        let r = map.route_by_id(route).unwrap();
+        let (pos, heading) = map.routes[r].pose(s);
+        Car {
+            id,
+            pos,
+            heading,
+            speed,
+            route: Some((r, s)),
+        }
+    }
+
+    fn scene(step: u32, ego: EgoState, cars: Vec<Car>, pedestrians: Vec<Pedestrian>) -> Scene {
+        Scene {
+            step,
+            ego,
+            cars,
+            pedestrians,
+            obstacles: vec![],
+        }
+    }
+
+    #[test]
+    fn a_standing_ego_lets_a_car_pass_then_goes() {
+        let map = Map::load_default().unwrap();
+        let we = map.route_by_id("WE").unwrap();
+        let zone = *map.ego().foes.iter().find(|c| c.foe == we).unwrap();
+        let mut col = Collector::new(&map, 0.1);
+        // The WE car drives at 5 m/s from s = 30 through its zone; the ego stands, then goes.
+        let (mut s_car, mut s_ego, mut step) = (30.0, 41.0, 0);
+        while s_ego < zone.start + 1.0 {
+            let moving = s_car > zone.foe_end;
+            let cars = if s_car < 70.0 {
+                vec![car(&map, 1, "WE", s_car, 5.0)]
+            } else {
+                vec![]
+            };
+            col.observe(&scene(
+                step,
+                ego(&map, s_ego, if moving { 3.0 } else { 0.0 }),
+                cars,
+                vec![],
+            ));
+            s_car += 0.5;
+            if moving {
+                s_ego += 0.3;
+            }
+            step += 1;
+        }
+        let d = col.finish(0, 0, Outcome::Goal, step);
+        assert_eq!(d.encounters.len(), 1);
+        let e = &d.encounters[0];
+        assert_eq!((e.route.as_str(), e.car_first), ("WE", Some(true)));
+        // It stood from step 0 until the car entered its zone at s = foe_start.
+        let expected = ((zone.foe_start - 30.0) / 0.5).ceil() * 0.1;
+        assert!(
+            (e.ego_wait_s - expected).abs() < 0.11,
+            "{} vs {expected}",
+            e.ego_wait_s
+        );
+        // One rejected gap: the largest the car offered, at its first sighting.
+        let rejected: Vec<&GapEvent> = d.gaps.iter().filter(|g| !g.accepted).collect();
+        assert_eq!(rejected.len(), 1);
+        assert!((rejected[0].gap - (zone.foe_start - 30.0) / 5.0).abs() < 1e-9);
+        assert_eq!(d.cars.len(), 1);
+        assert_eq!(d.cars[0].line_speed, Some(5.0));
+    }
+
+    #[test]
+    fn a_pedestrian_waits_then_crosses_kerb_to_kerb() {
+        let map = Map::load_default().unwrap();
+        let c = &map.crossings[1];
+        let mut col = Collector::new(&map, 0.1);
+        let (mut s, mut step) = (c.road_start - 0.5, 0);
+        while s <= c.path.length() {
+            let v = if step < 10 { 0.0 } else { 1.0 };
+            let on = OnCrossing {
+                crossing: 1,
+                s,
+                t: 0.0,
+                dir: 1.0,
+            };
+            let (pos, heading) = c.path.to_world(s, 0.0);
+            let p = Pedestrian {
+                id: 7,
+                pos,
+                heading,
+                speed: v,
+                on: Some(on),
+            };
+            col.observe(&scene(step, ego(&map, 41.0, 0.0), vec![], vec![p]));
+            s += v * 0.1;
+            step += 1;
+        }
+        let d = col.finish(0, 0, Outcome::Goal, step);
+        let p = &d.pedestrians[0];
+        assert!(!p.started_on_road);
+        assert!((p.kerb_wait_s.unwrap() - 1.0).abs() < 1e-9);
+        assert_eq!(p.road_speed, Some(1.0));
+        let width = c.road_end - c.road_start;
+        assert!((p.road_time_s.unwrap() - width).abs() <= 0.1 + 1e-9);
+    }
+}

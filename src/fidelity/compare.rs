@@ -465,3 +465,37 @@ pub fn profiles(eps: &[EpisodeData]) -> Vec<Profile> {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn st(mean: f64, se: f64, n: usize) -> Stat {
+        Stat { mean, se, n }
+    }
+
+    #[test]
+    fn verdicts_against_the_tolerance() {
+        let none = st(f64::NAN, f64::NAN, 0);
+        let v = |a, b| Verdict::judge(a, b, none, 0.5).2;
+        assert_eq!(v(st(5.0, 0.1, 50), st(5.1, 0.1, 50)), Verdict::Yes);
+        assert_eq!(v(st(5.0, 0.1, 50), st(6.0, 0.1, 50)), Verdict::No);
+        assert_eq!(v(st(5.0, 0.2, 50), st(5.4, 0.2, 50)), Verdict::Undecided);
+        assert_eq!(v(st(5.0, 0.1, 2), st(5.0, 0.1, 50)), Verdict::NotApplicable);
+        // Pairs covering the units decide: a paired shift of 0.1 ± 0.01 agrees although the
+        // two means carry a large spread.
+        let (a, b) = (st(5.0, 1.0, 40), st(5.1, 1.0, 40));
+        let (d, _, verdict) = Verdict::judge(a, b, st(0.1, 0.01, 40), 0.5);
+        assert_eq!((d, verdict), (0.1, Verdict::Yes));
+        // Too few pairs (a selection of the units): the unpaired difference is used.
+        assert!(!Verdict::use_pairs(a, b, st(0.1, 0.01, 10)));
+    }
+
+    #[test]
+    fn stats_of_samples() {
+        let s = Stat::of(&[1.0, 2.0, 3.0]);
+        assert_eq!((s.mean, s.n), (2.0, 3));
+        assert!((s.se - (1.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!(Stat::of(&[]).mean.is_nan());
+    }
+}
