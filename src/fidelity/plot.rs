@@ -450,10 +450,6 @@ fn draw_outcomes<DB: DrawingBackend>(
         m.strip_suffix(": car passes first")
             .map(|r| r.trim_start_matches("ego vs ").to_string())
     });
-    bars_panel(
-        &panels[1],
-        "share of encounters the car passes first, per route",
-        &enc,
-    )?;
+    bars_panel(&panels[1], "encounters the car passes first", &enc)?;
     Ok(())
 }
