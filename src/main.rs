@@ -552,6 +552,18 @@ enum Command {
         #[command(subcommand)]
         what: BenchCommand,
     },
+    /// Run the same seeded episodes on the mirror and on SUMO and compare them behaviour by
+    /// behaviour: prints a table, writes fidelity.json, table.txt and plots to --out.
+    Fidelity {
+        #[command(flatten)]
+        args: safeturn::fidelity::Args,
+        #[command(flatten)]
+        sumo: SumoArgs,
+        #[command(flatten)]
+        map: MapArgs,
+        #[command(flatten)]
+        table: TableArgs,
+    },
     /// Internal: one SUMO worker process of `eval --world sumo` (JSON lines on stdin/stdout).
     #[command(hide = true)]
     SumoWorker {
@@ -767,6 +779,17 @@ fn run(cli: Cli) -> Result<()> {
                 println!("episodes: {}", path.display());
             }
             Ok(())
+        }
+        Command::Fidelity {
+            args,
+            sumo,
+            map,
+            table,
+        } => {
+            let cfg = args.config(sumo.options()?)?;
+            let map = Arc::new(map.load(&params)?);
+            let ctx = table.context(&map, &params, &[cfg.policy])?;
+            safeturn::fidelity::command(&map, &params, &cfg, &ctx, &args.out)
         }
         Command::Run {
             world,
