@@ -2,6 +2,7 @@
 //! observations, without other cars' routes), never the ground truth, and returns the index of
 //! one of the discrete ego accelerations.
 
+pub mod recall;
 pub mod rl;
 pub mod safe;
 

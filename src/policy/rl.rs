@@ -12,6 +12,7 @@
 
 use std::sync::Arc;
 
+use super::recall::Recall;
 use super::{Hold, Policy};
 use crate::belief::{Belief, Qmdp};
 use crate::checker::SharedTable;
@@ -83,17 +84,21 @@ pub struct DecomposedQ {
     pub qmdp: Qmdp,
     pub shield: Option<Shield>,
     hold: Hold,
+    /// The masked policy's memory of road users just missed (`None` for plain RL).
+    recall: Option<Recall>,
 }
 
 impl DecomposedQ {
     pub fn safe(net: Arc<QNet>, table: SharedTable, shield: ShieldKind) -> Self {
         let threshold = table.meta.checker.threshold;
+        let steps = Hold::of_table(&table);
         DecomposedQ {
             net,
-            hold: Hold::new(Hold::of_table(&table)),
+            hold: Hold::new(steps),
             table: Some(table),
             qmdp: Qmdp::default(),
             shield: Some(Shield::new(shield, threshold)),
+            recall: Some(Recall::new(steps)),
         }
     }
 
@@ -104,6 +109,7 @@ impl DecomposedQ {
             table: None,
             qmdp: Qmdp::default(),
             shield: None,
+            recall: None,
         }
     }
 
@@ -114,6 +120,9 @@ impl DecomposedQ {
 
     pub fn with_hold(mut self, steps: u32) -> Self {
         self.hold = Hold::new(steps);
+        if let Some(r) = &mut self.recall {
+            *r = Recall::new(steps);
+        }
         self
     }
 
@@ -177,10 +186,18 @@ impl Policy for DecomposedQ {
         if let Some(s) = &mut self.shield {
             s.reset();
         }
+        if let Some(r) = &mut self.recall {
+            r.reset();
+        }
         self.hold.reset();
     }
 
-    fn act(&mut self, map: &Map, _params: &Params, belief: &Belief) -> usize {
+    fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
+        let recalled = self
+            .recall
+            .as_mut()
+            .and_then(|r| r.update(map, params.dt, belief));
+        let belief = recalled.as_ref().unwrap_or(belief);
         let mut hold = self.hold;
         let a = hold.next(|| self.decide_belief(map, belief).0);
         self.hold = hold;

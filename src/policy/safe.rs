@@ -3,6 +3,7 @@
 //! hypotheses, then the min over the decomposed scenes: `PsTable::ps_belief`); decisions are
 //! held for the table's model step.
 
+use super::recall::Recall;
 use super::{Hold, Policy, RuleBased};
 use crate::belief::{Belief, Qmdp};
 use crate::checker::SharedTable;
@@ -15,6 +16,7 @@ pub struct SafeRuleBased {
     pub qmdp: Qmdp,
     pub shield: Shield,
     hold: Hold,
+    recall: Recall,
     rule: RuleBased,
 }
 
@@ -23,6 +25,7 @@ impl SafeRuleBased {
         let threshold = table.meta.checker.threshold;
         SafeRuleBased {
             hold: Hold::new(Hold::of_table(&table)),
+            recall: Recall::new(Hold::of_table(&table)),
             table,
             qmdp,
             shield: Shield::new(shield, threshold),
@@ -32,6 +35,7 @@ impl SafeRuleBased {
 
     pub fn with_hold(mut self, steps: u32) -> Self {
         self.hold = Hold::new(steps);
+        self.recall = Recall::new(steps);
         self
     }
 
@@ -74,9 +78,12 @@ impl Policy for SafeRuleBased {
     fn reset(&mut self, _seed: u64) {
         self.shield.reset();
         self.hold.reset();
+        self.recall.reset();
     }
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
+        let recalled = self.recall.update(map, params.dt, belief);
+        let belief = recalled.as_ref().unwrap_or(belief);
         let mut hold = self.hold;
         let a = hold.next(|| self.decide(map, params, belief).0);
         self.hold = hold;

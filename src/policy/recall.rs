@@ -1,0 +1,131 @@
+//! The masked policies' short memory: road users seen within the last model step that the
+//! belief no longer holds (a missed detection, 10 % per step in the noisy scenarios), advanced
+//! at their last observed speed. A decision is held for one model step, so one missed
+//! detection at the decision step must not make a car that is there vanish from the shield's
+//! view. Adding road users never raises the decomposed P_S, so the recall is conservative.
+
+use crate::belief::{Belief, Track};
+use crate::map::Map;
+use crate::scene::{Car, OnCrossing, Pedestrian};
+
+#[derive(Debug, Clone, Default)]
+pub struct Recall {
+    /// Steps an unseen road user is kept.
+    pub horizon: u32,
+    cars: Vec<(Car, u32)>,
+    pedestrians: Vec<(Pedestrian, u32)>,
+}
+
+impl Recall {
+    pub fn new(horizon: u32) -> Self {
+        Recall {
+            horizon,
+            ..Default::default()
+        }
+    }
+
+    pub fn reset(&mut self) {
+        self.cars.clear();
+        self.pedestrians.clear();
+    }
+
+    /// Records this step's belief; returns it with the recalled road users added as certain
+    /// tracks, or `None` when nothing is recalled.
+    pub fn update(&mut self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
+        let scene = belief.most_likely();
+        for e in self.cars.iter_mut() {
+            e.1 += 1;
+        }
+        for e in self.pedestrians.iter_mut() {
+            e.1 += 1;
+        }
+        let horizon = self.horizon;
+        self.cars
+            .retain(|(c, age)| *age <= horizon && !scene.cars.iter().any(|s| s.id == c.id));
+        self.pedestrians
+            .retain(|(p, age)| *age <= horizon && !scene.pedestrians.iter().any(|s| s.id == p.id));
+        let recalled_cars: Vec<Car> = self
+            .cars
+            .iter()
+            .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
+            .collect();
+        let recalled_peds: Vec<Pedestrian> = self
+            .pedestrians
+            .iter()
+            .map(|&(p, age)| advance_pedestrian(map, p, dt * f64::from(age)))
+            .collect();
+        self.cars.extend(scene.cars.iter().map(|&c| (c, 0)));
+        self.pedestrians
+            .extend(scene.pedestrians.iter().map(|&p| (p, 0)));
+        if recalled_cars.is_empty() && recalled_peds.is_empty() {
+            return None;
+        }
+        fn certain<T>(id: crate::scene::EntityId, x: T) -> Track<T> {
+            Track {
+                id,
+                presence: 1.0,
+                hyps: vec![Some(x)],
+                observed: false,
+            }
+        }
+        let mut cars: Vec<Track<Car>> = belief.car_tracks().to_vec();
+        cars.extend(recalled_cars.into_iter().map(|c| certain(c.id, c)));
+        let mut peds: Vec<Track<Pedestrian>> = belief.pedestrian_tracks().to_vec();
+        peds.extend(recalled_peds.into_iter().map(|p| certain(p.id, p)));
+        Some(Belief::from_tracks(
+            map,
+            scene.step,
+            scene.ego,
+            scene.obstacles.clone(),
+            cars,
+            peds,
+            belief.threshold(),
+        ))
+    }
+}
+
+/// A car `t` seconds on at constant speed: along its route when known, else straight ahead.
+fn advance_car(map: &Map, c: Car, t: f64) -> Option<Car> {
+    let d = c.speed * t;
+    Some(match c.route {
+        Some((r, s)) => {
+            let route = &map.routes[r];
+            let s = s + d;
+            if s > route.path.length() {
+                return None;
+            }
+            let (pos, heading) = route.pose(s);
+            Car {
+                pos,
+                heading,
+                route: Some((r, s)),
+                ..c
+            }
+        }
+        None => Car {
+            pos: c.pos + crate::geometry::unit(c.heading) * d,
+            ..c
+        },
+    })
+}
+
+/// A pedestrian `t` seconds on at constant speed along its crossing (or straight ahead).
+fn advance_pedestrian(map: &Map, p: Pedestrian, t: f64) -> Pedestrian {
+    let d = p.speed * t;
+    match p.on {
+        Some(on) => {
+            let path = &map.crossings[on.crossing].path;
+            let s = (on.s + on.dir * d).clamp(0.0, path.length());
+            let (pos, _) = path.to_world(s, on.t);
+            Pedestrian {
+                pos,
+                on: Some(OnCrossing { s, ..on }),
+                ..p
+            }
+        }
+        None => Pedestrian {
+            pos: p.pos + crate::geometry::unit(p.heading) * d,
+            ..p
+        },
+    }
+}
