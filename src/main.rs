@@ -1620,11 +1620,11 @@ fn export_and_compare(
     dir: &std::path::Path,
     storm: bool,
 ) -> Result<()> {
-    use safeturn::checker::explicit::export_reachable;
+    use safeturn::checker::explicit::{SINK, export_reachable};
     let hidden = indicatif::ProgressBar::hidden();
     let model = checker::Model::build(map, params, checker, &hidden);
     let t0 = Instant::now();
-    let (v, sweeps, _, _) = checker::solve(&model, &hidden);
+    let sol = checker::solve(&model, &hidden);
     let factorized_s = t0.elapsed().as_secs_f64();
     let g = &model.grid;
     let mut initial = Vec::new();
@@ -1636,42 +1636,53 @@ fn export_and_compare(
     }
     let (mdp, init) = export_reachable(&model, &initial);
     mdp.write_storm(dir, &init)?;
+    let s = &sol.stats;
     println!(
-        "exported {} states, {} transitions to {} (grid {} states; our factorized solve {:.3} s, {} sweeps)",
+        "exported {} states, {} transitions to {} (grid {} states; our factorized certified solve {factorized_s:.3} s: {} lower + {} upper sweeps, gap {:.2e})",
         mdp.n_states(),
         mdp.n_transitions(),
         dir.display(),
         g.n_states(),
-        factorized_s,
-        sweeps
+        s.sweeps,
+        s.verify_sweeps,
+        s.gap.unwrap_or(f64::NAN)
     );
     let t0 = Instant::now();
-    let (oracle, osweeps) = mdp.reach_avoid(1e-12, 10_000_000);
+    let ex = mdp.reach_avoid_certified(checker.residual, checker::sound::GAP_TARGET);
     let explicit_s = t0.elapsed().as_secs_f64();
-    let ours: Vec<f64> = mdp
-        .origin
-        .iter()
-        .map(|&st| {
-            if st == safeturn::checker::explicit::SINK {
-                0.0
-            } else {
-                v[st]
-            }
-        })
-        .collect();
+    let pick = |v: &[f64]| -> Vec<f64> {
+        mdp.origin
+            .iter()
+            .map(|&st| if st == SINK { 0.0 } else { v[st] })
+            .collect()
+    };
+    let (lo, hi) = (pick(&sol.lower), pick(&sol.upper));
     let diff = |a: &[f64], b: &[f64]| {
         a.iter()
             .zip(b)
             .map(|(x, y)| (x - y).abs())
             .fold(0.0, f64::max)
     };
+    // Interval [a, b] against a value x: how far x lies outside (0 if inside).
+    let outside = |l: &[f64], u: &[f64], x: &[f64]| {
+        l.iter()
+            .zip(u)
+            .zip(x)
+            .map(|((l, u), x)| (l - x).max(x - u).max(0.0))
+            .fold(0.0, f64::max)
+    };
     println!(
-        "explicit value iteration: {explicit_s:.3} s, {osweeps} sweeps; largest difference to the factorized solver {:.2e}",
-        diff(&ours, &oracle)
+        "explicit certified solve: {explicit_s:.3} s, {} lower + {} upper sweeps, gap {:.2e}; factorized vs explicit: lower {:.2e}, upper {:.2e}",
+        ex.stats.sweeps,
+        ex.stats.verify_sweeps,
+        ex.stats.gap.unwrap_or(f64::NAN),
+        diff(&lo, &ex.lower),
+        diff(&hi, &ex.upper)
     );
     if !storm {
         return Ok(());
     }
+    let precision = 1e-6;
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let python = std::env::var_os("SAFETURN_VENV")
         .map_or_else(|| root.join(".venv"), PathBuf::from)
@@ -1680,6 +1691,7 @@ fn export_and_compare(
     let out = std::process::Command::new(&python)
         .arg(root.join("scripts/storm_check.py"))
         .arg(dir)
+        .arg(format!("{precision:e}"))
         .output()
         .map_err(|e| {
             Error::Other(format!(
@@ -1705,11 +1717,22 @@ fn export_and_compare(
             mdp.n_states()
         )));
     }
+    let miss = outside(&lo, &hi, &storm_v);
     println!(
-        "largest difference to Storm: factorized {:.2e}, explicit {:.2e}; wall time Storm (process, incl. parsing) {storm_wall:.3} s vs ours {:.3} s explicit / {factorized_s:.3} s factorized",
-        diff(&ours, &storm_v),
-        diff(&oracle, &storm_v),
-        explicit_s
+        "Storm (sound, ±{precision:.0e}) vs our certified [L, U]: Storm lies outside by at most {miss:.2e} ({}); max |L - Storm| {:.2e}, max |U - Storm| {:.2e}; explicit [L, U] outside by {:.2e}",
+        if miss <= precision {
+            "bracketed within Storm's precision"
+        } else {
+            "NOT bracketed"
+        },
+        diff(&lo, &storm_v),
+        diff(&hi, &storm_v),
+        outside(&ex.lower, &ex.upper, &storm_v)
+    );
+    println!(
+        "wall time: Storm {storm_wall:.3} s (process, incl. parsing) vs ours {factorized_s:.3} s factorized (whole grid) / {explicit_s:.3} s explicit: ratio Storm / factorized {:.1}, Storm / explicit {:.1}",
+        storm_wall / factorized_s,
+        storm_wall / explicit_s
     );
     Ok(())
 }
@@ -2085,9 +2108,18 @@ fn cpu_seconds() -> Option<f64> {
 
 fn print_check_stats(s: &checker::SolveStats) {
     println!(
-        "{} states; decisions {:.1} s; value iteration {:.1} s, {} sweeps over the ego blocks (at most {} in one), final residual {:.2e}",
+        "{} states; decisions {:.1} s; value iteration {:.1} s, {} lower sweeps over the ego blocks (at most {} in one), final residual {:.2e}",
         s.states, s.model_s, s.solve_s, s.sweeps, s.max_block_sweeps, s.residual
     );
+    match s.gap {
+        Some(g) => println!(
+            "certified: U - L <= {g:.2e} on every state (target {:.0e}; {} upper sweeps, {} states in {} end components collapsed, {} blocks fell back to U = 1)",
+            s.gap_target, s.verify_sweeps, s.ec_states, s.ecs, s.fallback_blocks
+        ),
+        None => {
+            println!("no certified gap (table built before certified bounds; rebuild with --force)")
+        }
+    }
 }
 
 /// CSV trace: one row per step and entity.

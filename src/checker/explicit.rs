@@ -6,6 +6,7 @@ use std::io::Write;
 use std::path::Path;
 
 use super::model::{Model, Scratch};
+use super::sound::{self, Act, Bellman, Solution};
 use crate::error::{Error, Result};
 
 /// An MDP with explicit transition lists: `choices[s][a]` is a list of (successor, probability).
@@ -76,6 +77,22 @@ impl ExplicitMdp {
         (v, max_sweeps)
     }
 
+    /// Certified bounds [L, U] on Pmax [ !collision U goal ] (`checker::sound`, the whole MDP
+    /// as one block): lower iteration to `residual` (refined as needed), upper bound verified
+    /// by Park induction, targeted gap `gap_target`.
+    pub fn reach_avoid_certified(&self, residual: f64, gap_target: f64) -> Solution {
+        assert!(
+            self.choices.iter().all(|c| c.len() <= 32),
+            "at most 32 actions"
+        );
+        let cfg = sound::Config {
+            residual,
+            gap_target,
+        };
+        let all = [0..self.n_states()];
+        sound::solve_blocks(self, &all, &cfg, &indicatif::ProgressBar::hidden())
+    }
+
     /// Writes Storm's explicit format: `model.tra` (first line `mdp`, then `src choice dst prob`
     /// with ascending destinations) and `model.lab` (labels init, goal, collision).
     pub fn write_storm(&self, dir: &Path, initial: &[usize]) -> Result<()> {
@@ -118,6 +135,66 @@ impl ExplicitMdp {
             }
         }
         f.flush().map_err(|e| werr(&lab, e))
+    }
+}
+
+impl Bellman for ExplicitMdp {
+    type Scratch = ();
+
+    fn n_states(&self) -> usize {
+        self.choices.len()
+    }
+
+    fn terminal(&self, st: usize) -> Option<f64> {
+        if self.collision[st] {
+            Some(0.0)
+        } else if self.goal[st] {
+            Some(1.0)
+        } else {
+            None
+        }
+    }
+
+    fn acts(&self, st: usize, v: &[f64], _: &mut (), out: &mut Vec<Act>) {
+        out.clear();
+        for succ in &self.choices[st] {
+            let mut a = Act {
+                uniform: true,
+                terms: succ.len() as u32,
+                ..Act::default()
+            };
+            for &(t, p) in succ {
+                if t == st {
+                    a.p += p;
+                } else {
+                    a.r += p * v[t];
+                    a.m += p;
+                    a.uniform &= v[t] == v[st];
+                }
+            }
+            out.push(a);
+        }
+    }
+
+    fn stay_groups(
+        &self,
+        st: usize,
+        block: &std::ops::Range<usize>,
+        _: &mut (),
+        out: &mut Vec<(u32, Vec<usize>)>,
+    ) {
+        out.clear();
+        if self.terminal(st).is_some() {
+            return;
+        }
+        for (a, succ) in self.choices[st].iter().enumerate() {
+            if succ.iter().all(|&(t, _)| block.contains(&t)) {
+                let mut s: Vec<usize> = succ.iter().map(|x| x.0).collect();
+                s.sort_unstable();
+                s.dedup();
+                out.push((1 << a, s));
+            }
+        }
     }
 }
 

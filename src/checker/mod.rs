@@ -2,14 +2,16 @@
 //! P_S(s, a), the probability of reaching the goal without a collision, by reach-avoid value
 //! iteration on a grid, stored as a table and queried online by multilinear interpolation.
 //!
-//! Values are **lower bounds** of the discrete model's maximal reach-avoid probability: value
-//! iteration starts from 0 (goal 1) and increases monotonically to the fixed point; it stops in
-//! each block when no value changes by more than the residual, and the stored table is rounded
-//! down. (They are not bounds on the continuous system: interpolation is an approximation.)
+//! Values are **certified bounds** of the discrete model's maximal reach-avoid probability
+//! (`sound`): the table stores the lower bound L (value iteration from 0, backups rounded down,
+//! end components collapsed), rounded down to u16; the solver also proves an upper bound U and
+//! reports max U − L. (They are not bounds on the continuous system: interpolation is an
+//! approximation.)
 
 pub mod explicit;
 pub mod grid;
 pub mod model;
+pub mod sound;
 pub mod table;
 pub mod validate;
 
@@ -20,6 +22,7 @@ use rayon::prelude::*;
 
 pub use grid::{Grid, Resolution};
 pub use model::{CheckerParams, Model, Scratch};
+pub use sound::Solution;
 pub use table::{PsTable, TableMeta};
 
 use crate::error::Result;
@@ -27,70 +30,57 @@ use crate::map::{Map, RouteMatch};
 use crate::params::Params;
 use crate::scene::{Car, Pedestrian, Scene};
 
-/// Figures of one value-iteration run.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+/// Figures of one solver run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SolveStats {
     pub states: usize,
-    /// Sweeps summed over the ego-position blocks, and the largest number in one block.
+    /// Lower-iteration sweeps summed over the ego-position blocks, and the largest number in
+    /// one block.
     pub sweeps: usize,
     pub max_block_sweeps: usize,
+    /// The largest final residual of the lower iteration over the blocks.
     pub residual: f64,
+    /// Certified max over non-terminal states of U − L (None: built before certified bounds).
+    #[serde(default)]
+    pub gap: Option<f64>,
+    /// The gap the solver aimed for (the optimistic offset δ).
+    #[serde(default)]
+    pub gap_target: f64,
+    /// Upper sweeps (verification and tightening) summed over the blocks.
+    #[serde(default)]
+    pub verify_sweeps: usize,
+    /// States in maximal end components, and their number.
+    #[serde(default)]
+    pub ec_states: usize,
+    #[serde(default)]
+    pub ecs: usize,
+    /// Blocks where no optimistic guess verified and U was iterated down from 1.
+    #[serde(default)]
+    pub fallback_blocks: usize,
     pub model_s: f64,
     pub solve_s: f64,
 }
 
-/// Solves the model: the ego never moves backwards, so the ego-position blocks are solved from
-/// the goal backwards, each by Jacobi sweeps until its residual is reached (successors lie in
-/// the same or later blocks). Deterministic for any number of threads.
-pub fn solve(model: &Model, progress: &indicatif::ProgressBar) -> (Vec<f64>, usize, usize, f64) {
+/// Solves the model with certified bounds (`sound`): the ego never moves backwards, so the
+/// ego-position blocks are solved from the goal backwards, each by Jacobi sweeps (successors
+/// lie in the same or later blocks) with its end components collapsed, the lower bound to the
+/// residual and the upper bound verified by Park induction. Deterministic for any number of
+/// threads.
+pub fn solve(model: &Model, progress: &indicatif::ProgressBar) -> sound::Solution {
     let g = &model.grid;
-    let n = g.n_states();
-    let mut v: Vec<f64> = (0..n)
-        .map(|st| model.terminal_value(st).unwrap_or(0.0))
-        .collect();
     let block = g.speed.n * g.n_car * g.n_ped;
     let n_blocks = g.ego_s.n;
     progress.set_length(n_blocks as u64);
     progress.set_position(1);
-    let (mut sweeps, mut max_block, mut worst) = (0, 0, 0.0f64);
-    let mut next = vec![0f64; block];
-    for b in (0..n_blocks - 1).rev() {
-        let range = b * block..(b + 1) * block;
-        let mut k = 0;
-        loop {
-            let vr = &v;
-            let res = next
-                .par_chunks_mut(2048)
-                .enumerate()
-                .map_init(Scratch::default, |sc, (ci, out)| {
-                    let mut r = 0.0f64;
-                    for (j, o) in out.iter_mut().enumerate() {
-                        let st = range.start + ci * 2048 + j;
-                        let best = match model.terminal_value(st) {
-                            Some(t) => t,
-                            None => model.backup(st, vr, sc),
-                        };
-                        r = r.max((best - vr[st]).abs());
-                        *o = best;
-                    }
-                    r
-                })
-                .reduce(|| 0.0, f64::max);
-            v[range.clone()].copy_from_slice(&next);
-            k += 1;
-            if res <= model.checker.residual || k >= 100_000 {
-                worst = worst.max(res);
-                break;
-            }
-        }
-        sweeps += k;
-        max_block = max_block.max(k);
-        if std::env::var_os("SAFETURN_DEBUG_VI").is_some() {
-            eprintln!("block {b}: {k} sweeps, residual {worst:.2e}");
-        }
-        progress.inc(1);
-    }
-    (v, sweeps, max_block, worst)
+    let blocks: Vec<_> = (0..n_blocks - 1)
+        .rev()
+        .map(|b| b * block..(b + 1) * block)
+        .collect();
+    let cfg = sound::Config {
+        residual: model.checker.residual,
+        gap_target: sound::GAP_TARGET,
+    };
+    sound::solve_blocks(model, &blocks, &cfg, progress)
 }
 
 /// Builds the model, solves it and returns the table.
@@ -121,27 +111,33 @@ pub fn build_table(
     pb.finish_and_clear();
     let model_s = t0.elapsed().as_secs_f64();
     let pb = bar("blocks");
-    let (v, sweeps, max_block_sweeps, residual) = solve(&model, &pb);
+    let sol = solve(&model, &pb);
     pb.finish_and_clear();
+    let v = sol.lower;
     let n = model.n_states();
+    // P_S(s, a) = Σ T L, bounded from below and rounded down to u16: still a lower bound.
     let mut q = vec![0u16; n * 4];
-    q.par_chunks_mut(4 * 2048)
-        .enumerate()
-        .for_each_init(Scratch::default, |sc, (ci, out)| {
+    q.par_chunks_mut(4 * 2048).enumerate().for_each_init(
+        || (sound::ModelScratch::default(), Vec::new()),
+        |(sc, acts), (ci, out)| {
             for (j, row) in out.chunks_mut(4).enumerate() {
-                let qs = model.q_values(ci * 2048 + j, &v, sc);
-                for a in 0..4 {
-                    row[a] = table::quantize(qs[a]);
+                let st = ci * 2048 + j;
+                match model.terminal_value(st) {
+                    Some(t) => row.fill(table::quantize(t)),
+                    None => {
+                        sound::Bellman::acts(&model, st, &v, sc, acts);
+                        for (o, a) in row.iter_mut().zip(acts.iter()) {
+                            *o = table::quantize(a.q_lo(v[st]));
+                        }
+                    }
                 }
             }
-        });
+        },
+    );
     let stats = SolveStats {
-        states: n,
-        sweeps,
-        max_block_sweeps,
-        residual,
         model_s,
         solve_s: t0.elapsed().as_secs_f64() - model_s,
+        ..sol.stats
     };
     let meta = TableMeta::new(map, params, checker, &model.grid, Some(stats))?;
     Ok((PsTable::new(meta, model.grid, q)?, stats))
