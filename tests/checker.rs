@@ -5,7 +5,8 @@ use std::path::Path;
 use std::process::Command;
 
 use rand::{RngExt, SeedableRng};
-use safeturn::checker::explicit::{SINK, export_reachable};
+use safeturn::checker::explicit::{ExplicitMdp, SINK, export_reachable};
+use safeturn::checker::sound::{Bellman, ModelScratch, end_components};
 use safeturn::checker::{
     CheckerParams, Model, PsTable, Resolution, Scratch, TableMeta, build_table, solve,
 };
@@ -22,12 +23,16 @@ const TINY: Resolution = Resolution {
 };
 
 fn model(res: Resolution, car_birth: f64, ped_birth: f64) -> (Map, Model) {
+    model_at(res, car_birth, ped_birth, 1e-12)
+}
+
+fn model_at(res: Resolution, car_birth: f64, ped_birth: f64, residual: f64) -> (Map, Model) {
     let map = Map::load_default().unwrap();
     let checker = CheckerParams {
         res,
         car_birth,
         ped_birth,
-        residual: 1e-12,
+        residual,
         ..CheckerParams::default()
     };
     let m = Model::build(
@@ -96,7 +101,8 @@ fn export(
 fn factorized_solver_agrees_with_the_explicit_oracle() {
     for (cb, pb, cars, peds) in [(0.1, 0.0, true, false), (0.0, 0.1, false, true)] {
         let (_, m) = model(TINY, cb, pb);
-        let (v, _, _, _) = solve(&m, &indicatif::ProgressBar::hidden());
+        let sol = solve(&m, &indicatif::ProgressBar::hidden());
+        let v = &sol.lower;
         let (mdp, _) = export(&m, cars, peds);
         assert!(mdp.n_states() > 100, "{}", mdp.n_states());
         let (oracle, _) = mdp.reach_avoid(1e-13, 1_000_000);
@@ -113,8 +119,8 @@ fn factorized_solver_agrees_with_the_explicit_oracle() {
     }
 }
 
-#[test]
-fn storm_agrees_on_every_exported_state() {
+/// The python of the project's venv if stormpy is installed there (CI must have it).
+fn storm_python() -> Option<std::path::PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let python = root.join(".venv/bin/python");
     let has_storm = python.exists()
@@ -128,36 +134,178 @@ fn storm_agrees_on_every_exported_state() {
             "stormpy missing: run scripts/setup-storm.sh (CI must)"
         );
         eprintln!("skipped: stormpy not installed; run scripts/setup-storm.sh");
+        return None;
+    }
+    Some(python)
+}
+
+/// Storm's sound values (interval iteration, absolute precision `precision`) of an export.
+fn storm_values(python: &Path, mdp: &ExplicitMdp, init: &[usize], precision: f64) -> Vec<f64> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let dir = tempfile::tempdir().unwrap();
+    mdp.write_storm(dir.path(), init).unwrap();
+    let out = Command::new(python)
+        .arg(root.join("scripts/storm_check.py"))
+        .arg(dir.path())
+        .arg(format!("{precision:e}"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(dir.path().join("storm_values.txt")).unwrap();
+    let storm: Vec<f64> = text.lines().map(|l| l.parse().unwrap()).collect();
+    assert_eq!(storm.len(), mdp.n_states());
+    storm
+}
+
+/// Our certified [L, U] at the default stopping rule contains Storm's sound value of every
+/// exported state, up to Storm's stated precision: cars only, and cars and pedestrians
+/// appearing (the case where the old residual stopping was 2.6e-4 off). (Pedestrians only is
+/// left out: there the waiting loops leak ~1e-15 per step through interpolation round-off, so
+/// they are no end components and Storm's sound interval iteration does not terminate.)
+#[test]
+fn certified_bounds_bracket_storms_sound_values() {
+    let Some(python) = storm_python() else {
         return;
-    }
-    for (cb, pb, cars, peds) in [(0.1, 0.0, true, false), (0.0, 0.1, false, true)] {
-        let (_, m) = model(TINY, cb, pb);
-        let (v, _, _, _) = solve(&m, &indicatif::ProgressBar::hidden());
-        let (mdp, init) = export(&m, cars, peds);
-        let dir = tempfile::tempdir().unwrap();
-        mdp.write_storm(dir.path(), &init).unwrap();
-        let out = Command::new(&python)
-            .arg(root.join("scripts/storm_check.py"))
-            .arg(dir.path())
-            .output()
-            .unwrap();
+    };
+    let precision = 1e-6;
+    let residual = CheckerParams::default().residual;
+    for (cb, pb, cars, peds) in [(0.1, 0.0, true, false), (0.1, 0.1, true, true)] {
+        let (_, m) = model_at(TINY, cb, pb, residual);
+        let sol = solve(&m, &indicatif::ProgressBar::hidden());
+        let gap = sol.stats.gap.unwrap();
         assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+            gap <= sol.stats.gap_target * 1.0001,
+            "gap {gap:e} above the target {:e}",
+            sol.stats.gap_target
         );
-        let text = std::fs::read_to_string(dir.path().join("storm_values.txt")).unwrap();
-        let storm: Vec<f64> = text.lines().map(|l| l.parse().unwrap()).collect();
-        assert_eq!(storm.len(), mdp.n_states());
-        let worst = mdp
-            .origin
-            .iter()
-            .zip(&storm)
-            .filter(|(st, _)| **st != SINK)
-            .map(|(&st, &s)| (v[st] - s).abs())
-            .fold(0.0, f64::max);
-        assert!(worst < 1e-6, "largest difference to Storm {worst:e}");
+        let (mdp, init) = export(&m, cars, peds);
+        let storm = storm_values(&python, &mdp, &init, precision);
+        let (mut outside, mut inner) = (0.0f64, 0usize);
+        for (&st, &x) in mdp.origin.iter().zip(&storm) {
+            let (l, u) = if st == SINK {
+                (0.0, 0.0)
+            } else {
+                (sol.lower[st], sol.upper[st])
+            };
+            assert!(l <= u, "state {st}: L {l} > U {u}");
+            outside = outside.max(l - x).max(x - u);
+            inner += usize::from(u - l > 0.0);
+        }
+        assert!(
+            outside <= precision,
+            "births ({cb}, {pb}): Storm's value lies {outside:e} outside our [L, U]"
+        );
+        assert!(inner > 100, "non-trivial intervals: {inner}");
+        if pb > 0.0 && cb > 0.0 {
+            assert!(sol.stats.ec_states > 0, "waiting ego forms end components");
+        }
     }
+}
+
+/// A hand-made MDP with an end component: s0 and s1 wait for each other (wait: s0 → s1 with
+/// 0.5, else stay; s1 → s0), and each can go: s0 reaches the goal with 0.6, s1 with 0.9. s2
+/// enters the loop with 0.5 or collides; s3 only loops forever. V* = (0.9, 0.9, 0.45, 0).
+fn waiting_mdp() -> ExplicitMdp {
+    let (goal, coll) = (4, 5);
+    let choices = vec![
+        vec![vec![(0, 0.5), (1, 0.5)], vec![(goal, 0.6), (coll, 0.4)]],
+        vec![vec![(0, 1.0)], vec![(goal, 0.9), (coll, 0.1)]],
+        vec![vec![(0, 0.5), (coll, 0.5)]],
+        vec![vec![(3, 1.0)], vec![(3, 0.7), (coll, 0.3)]],
+        vec![vec![(goal, 1.0)]],
+        vec![vec![(coll, 1.0)]],
+    ];
+    ExplicitMdp {
+        goal: (0..6).map(|s| s == goal).collect(),
+        collision: (0..6).map(|s| s == coll).collect(),
+        origin: (0..6).collect(),
+        choices,
+    }
+}
+
+#[test]
+fn end_components_are_found_and_certified_bounds_converge_where_upper_iteration_stalls() {
+    let m = waiting_mdp();
+    let exact = [0.9, 0.9, 0.45, 0.0, 1.0, 0.0];
+    let ecs = end_components(&m, 0..m.n_states());
+    assert_eq!(ecs.members, vec![vec![0, 1], vec![3]]);
+    assert_eq!((ecs.stay[0], ecs.stay[1], ecs.stay[3]), (0b01, 0b01, 0b01));
+    // Plain value iteration from 1 stalls at the greatest fixed point: 1 on the loop.
+    let mut u = [1.0, 1.0, 1.0, 1.0, 1.0, 0.0];
+    for _ in 0..10_000 {
+        let prev = u;
+        for (s, us) in u.iter_mut().enumerate().take(4) {
+            *us = m.choices[s]
+                .iter()
+                .map(|succ| succ.iter().map(|&(t, p)| p * prev[t]).sum::<f64>())
+                .fold(0.0, f64::max);
+        }
+    }
+    assert_eq!(
+        &u[..4],
+        &[1.0, 1.0, 0.5, 1.0],
+        "upper iteration from 1 stalls"
+    );
+    // The certified solver brackets V* and closes the gap.
+    for target in [1e-3, 1e-9] {
+        let sol = m.reach_avoid_certified(1e-6, target);
+        for (s, &x) in exact.iter().enumerate() {
+            let (l, h) = (sol.lower[s], sol.upper[s]);
+            assert!(l <= x && x <= h, "state {s}: [{l}, {h}]");
+            assert!(h - l <= target, "state {s}: gap {} > {target}", h - l);
+        }
+        assert_eq!(sol.stats.ec_states, 3);
+        assert_eq!(
+            sol.stats.gap.unwrap(),
+            (0..4)
+                .map(|s| sol.upper[s] - sol.lower[s])
+                .fold(0.0, f64::max)
+        );
+    }
+}
+
+#[test]
+fn the_certified_backup_sums_like_the_model() {
+    // `sound`'s sums of the factorized model must be the model's (`q_values`), with rows that
+    // sum to 1.
+    let (_, m) = model(Resolution::COARSE, 0.1, 0.1);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let v: Vec<f64> = (0..m.n_states())
+        .map(|_| rng.random_range(0.0..1.0))
+        .collect();
+    let (mut sc, mut ws, mut acts) = (Scratch::default(), ModelScratch::default(), Vec::new());
+    let mut checked = 0;
+    for _ in 0..3000 {
+        let st = rng.random_range(0..m.n_states());
+        if m.terminal_value(st).is_some() {
+            continue;
+        }
+        let q = m.q_values(st, &v, &mut sc);
+        m.acts(st, &v, &mut ws, &mut acts);
+        for a in 0..4 {
+            let x = &acts[a];
+            assert!(
+                (x.r + x.p * v[st] - q[a]).abs() <= 1e-15,
+                "state {st} action {a}"
+            );
+            assert!(
+                (x.m + x.p - 1.0).abs() <= 1e-12,
+                "state {st} action {a}: row {}",
+                x.m + x.p
+            );
+            let (lo, hi) = (x.ratio_lo(), x.ratio_hi());
+            if let (Some(lo), Some(hi)) = (lo, hi) {
+                let r = x.r / x.m;
+                assert!(lo <= r && r <= hi && hi - lo < 1e-12);
+            }
+        }
+        checked += 1;
+    }
+    assert!(checked > 1000);
 }
 
 /// One coarse table shared by the tests of this file.

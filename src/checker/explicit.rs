@@ -89,7 +89,7 @@ impl ExplicitMdp {
             residual,
             gap_target,
         };
-        let all = [0..self.n_states()];
+        let all = std::iter::once(0..self.n_states()).collect::<Vec<_>>();
         sound::solve_blocks(self, &all, &cfg, &indicatif::ProgressBar::hidden())
     }
 
