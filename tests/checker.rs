@@ -478,3 +478,21 @@ fn table_file_round_trips_and_rejects_bad_files() {
         .to_string();
     assert!(e.contains("other checker parameters"), "{e}");
 }
+
+#[test]
+fn certified_solve_is_the_same_for_any_thread_count() {
+    let (_, m) = model_at(TINY, 0.1, 0.1, CheckerParams::default().residual);
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| solve(&m, &indicatif::ProgressBar::hidden()))
+    };
+    let (a, b) = (run(1), run(3));
+    assert!(a.lower == b.lower && a.upper == b.upper);
+    assert_eq!(
+        (a.stats.sweeps, a.stats.verify_sweeps, a.stats.gap),
+        (b.stats.sweeps, b.stats.verify_sweeps, b.stats.gap)
+    );
+}
