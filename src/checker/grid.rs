@@ -16,6 +16,20 @@ pub struct Axis {
     points: Option<Vec<f64>>,
 }
 
+/// An interpolation weight this close to 0 or 1 is rounding on a point that lies on a node:
+/// it is snapped, so a standing road user stays on its node (and its waiting loop stays an end
+/// component of the model).
+fn snap(t: f64) -> f64 {
+    const EPS: f64 = 1e-9;
+    if t < EPS {
+        0.0
+    } else if t > 1.0 - EPS {
+        1.0
+    } else {
+        t
+    }
+}
+
 /// Anchors closer than this to another node are merged into it (m).
 const ANCHOR_MERGE: f64 = 0.2;
 
@@ -90,13 +104,13 @@ impl Axis {
             None => {
                 let f = ((x - self.lo) / self.step()).clamp(0.0, (self.n - 1) as f64);
                 let i = (f.floor() as usize).min(self.n - 2);
-                let t = f - i as f64;
+                let t = snap(f - i as f64);
                 [(i, 1.0 - t), (i + 1, t)]
             }
             Some(p) => {
                 let x = x.clamp(self.lo, self.hi);
                 let i = p.partition_point(|&q| q <= x).clamp(1, self.n - 1) - 1;
-                let t = ((x - p[i]) / (p[i + 1] - p[i])).clamp(0.0, 1.0);
+                let t = snap(((x - p[i]) / (p[i + 1] - p[i])).clamp(0.0, 1.0));
                 [(i, 1.0 - t), (i + 1, t)]
             }
         }
