@@ -21,13 +21,12 @@ pub struct DriverParams {
     pub s_min: f64,
     /// IDM acceleration exponent.
     pub delta: f64,
-    /// Gain of the free-road speed tracker a = k (v_des - v) (1/s).
-    pub k_spd: f64,
     /// A crossing is taken only if every foe reaches the junction centre later than this (s).
     pub ttc_threshold: f64,
     /// Acceleration assumed for a foe when predicting its time to reach the junction centre (m/s²).
     pub ttc_accel: f64,
-    /// Gap kept in front of a stop point (stop line or crosswalk edge) (m).
+    /// Gap kept in front of a stop point (stop line or crosswalk edge) (m); SUMO's IDM cars stop
+    /// 0.1 m short of their stop line.
     pub stop_margin: f64,
 }
 
@@ -38,8 +37,6 @@ pub struct PedestrianParams {
     pub v_walk: f64,
     /// Largest spawn speed (m/s); spawn speeds are uniform in [0, v_spawn_max].
     pub v_spawn_max: f64,
-    /// A pedestrian waits at the kerb while a vehicle would reach the crossing sooner than this (s).
-    pub ttc_wait: f64,
     /// Margin kept between a pedestrian's lateral offset and the crossing's edges (m).
     pub lateral_margin: f64,
 }
@@ -78,10 +75,9 @@ impl Default for Params {
             headway: 1.5,
             s_min: 1.0,
             delta: 4.0,
-            k_spd: 1.0,
             ttc_threshold: 3.0,
             ttc_accel: 1.0,
-            stop_margin: 0.7,
+            stop_margin: 0.1,
         };
         Params {
             dt: 0.1,
@@ -92,16 +88,18 @@ impl Default for Params {
             car_accel_noise: 2.0,
             car,
             // The ego assumes a foe may accelerate at its model's a_max plus one σ of noise.
+            // It stops 0.7 m short of a crossing: in the turn its box's front corners reach
+            // ahead of its centre line, into the stripe next to the crossing's edge.
             ego: DriverParams {
                 a_max: 2.0,
                 v_des: 8.0,
                 ttc_accel: 3.0,
+                stop_margin: 0.7,
                 ..car
             },
             pedestrian: PedestrianParams {
                 v_walk: 1.0,
                 v_spawn_max: 2.0,
-                ttc_wait: 4.5,
                 lateral_margin: 0.5,
             },
             spawn_gap: 2.0,

@@ -3,7 +3,8 @@
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
 use safeturn::behavior::{
-    Agent, SceneIndex, driver_accel, idm_accel, pedestrian_speed, stop_accel, ttc_with_accel,
+    Agent, SceneIndex, advance, driver_accel, ego_on_junction, idm_accel, idm_free,
+    pedestrian_speed, stop_accel, ttc_with_accel,
 };
 use safeturn::geometry::{OrientedBox, v2};
 use safeturn::map::Map;
@@ -107,12 +108,13 @@ fn oriented_box_overlap_cases() {
 fn idm_unit_cases() {
     let p = Params::default().car;
     assert!(
-        (idm_accel(&p, 2.0, 6.0, None) - 1.0).abs() < 1e-12,
-        "free road tracker capped at a_max"
+        (idm_accel(&p, 4.0, 6.0, None) - (1.0 - (4.0f64 / 6.0).powi(4))).abs() < 1e-12,
+        "free road: IDM's a_max (1 - (v / v0)^4)"
     );
+    assert_eq!(idm_accel(&p, 6.0, 6.0, None), 0.0);
     assert!(
-        (idm_accel(&p, 5.5, 6.0, None) - 0.5).abs() < 1e-12,
-        "free road k (v_des - v)"
+        idm_accel(&p, 8.0, 6.0, None) < 0.0,
+        "above v0 it slows down"
     );
     assert_eq!(
         idm_accel(&p, 3.0, 6.0, Some((-0.1, 0.0))),
@@ -192,40 +194,181 @@ fn left_turner_from_the_east_yields_to_an_ego_inside_the_junction() {
 }
 
 #[test]
-fn pedestrian_waits_for_an_approaching_car() {
+fn free_road_matches_sumo_idm() {
+    // sumo-behaviour-notes §1: SUMO's IDM car inserted at 4 m/s, speed after 0.1, 0.9, 1.9,
+    // 3.9 and 9.9 s (printed to 3 decimals).
+    let p = Params::default();
+    let (mut s, mut v) = (0.0, 4.0);
+    let mut at = vec![];
+    for k in 1..=99 {
+        (s, v) = advance(s, v, idm_free(&p.car, v, p.car.v_des), p.dt, p.speed_limit);
+        if [1, 9, 19, 39, 99].contains(&k) {
+            at.push(v);
+        }
+    }
+    let sumo = [4.080, 4.659, 5.203, 5.765, 5.996];
+    for (a, b) in at.iter().zip(sumo) {
+        assert!((a - b).abs() < 1.5e-3, "{at:?} vs {sumo:?}");
+    }
+    assert!(s > 0.0);
+}
+
+#[test]
+fn on_junction_is_front_past_the_stop_line() {
+    let m = map();
+    let line = m.ego().stop_line_s;
+    let half = m.vtypes.ego.length / 2.0;
+    assert!(!ego_on_junction(&m, line - half), "front on the line");
+    assert!(ego_on_junction(&m, line - half + 0.2));
+    assert!(ego_on_junction(&m, 52.0));
+    assert!(
+        !ego_on_junction(&m, m.ego().junction_exit_s + half + 0.1),
+        "rear past the west crossing"
+    );
+}
+
+/// A pedestrian on crossing `crossing` at `progress` walking `dir`, beside the given vehicles.
+fn ped_speed(m: &Map, ego: EgoState, cars: Vec<Car>, ped: Pedestrian) -> f64 {
+    let p = Params::default();
+    let sc = scene(ego, cars, vec![ped]);
+    let idx = SceneIndex::new(m, &sc);
+    pedestrian_speed(m, &p, &sc, &idx, 0)
+}
+
+#[test]
+fn zebra_pedestrians_do_not_wait_for_approaching_cars() {
     let m = map();
     let p = Params::default();
-    // A pedestrian at the south kerb of the east crossing, about to cross northwards.
-    let ped = ped_on(&m, "C_c0", 1.5, 1.0);
-    let speed = |car: Car| {
-        let sc = scene(ego_at(&m, 41.0, 0.0), vec![car], vec![ped]);
-        let idx = SceneIndex::new(&m, &sc);
-        pedestrian_speed(&m, &p, &sc, &idx, 0)
-    };
-    // A westbound car 12 m before the crossing at 6 m/s reaches it in 2 s < 4.5 s.
+    let ego = ego_at(&m, 41.0, 0.0);
+    // At the kerb of the east crossing, a WE car 12 m before it at 6 m/s: SUMO's pedestrian
+    // has the right of way and steps out.
+    for (pr, dir) in [(1.5, 1.0), (3.0, 1.0), (1.5, -1.0)] {
+        let v = ped_speed(
+            &m,
+            ego,
+            vec![car_on(&m, "WE", 41.0, 6.0, true)],
+            ped_on(&m, "C_c0", pr, dir),
+        );
+        assert_eq!(v, p.pedestrian.v_walk);
+    }
+}
+
+#[test]
+fn pedestrians_stop_for_a_vehicle_standing_on_the_crossing_as_in_sumo() {
+    let m = map();
+    let p = Params::default();
+    let line = m.ego().stop_line_s;
+    let ego_front = |d: f64| ego_at(&m, line + d - 2.0, 0.0);
+    // The south crossing's path runs west to east (dir +1 = eastbound); the ego's lane is its
+    // eastern half, so an eastbound pedestrian meets the ego after crossing the other lane.
+    let east_far = ped_on(&m, "C_c1", 1.5, 1.0); // west kerb, eastbound
+    let west_near = ped_on(&m, "C_c1", 1.5, -1.0); // east kerb, westbound (the ego's side)
+    // d = 2: registered (front past 1.52 - 0.25 m). Eastbound walks towards it and stops in
+    // front; the westbound one waits at the kerb.
+    let e = ped_speed(&m, ego_front(2.0), vec![], east_far);
+    assert_eq!(e, p.pedestrian.v_walk, "still far from the ego");
+    // Walked step by step, it stops short of the ego's box and stays there.
+    let mut walker = east_far;
+    for _ in 0..100 {
+        let v = ped_speed(&m, ego_front(2.0), vec![], walker);
+        let mut on = walker.on.unwrap();
+        on.s += on.dir * v * p.dt;
+        walker.on = Some(on);
+        walker.pos = m.crossings[on.crossing].path.to_world(on.s, 0.0).0;
+    }
+    let ego_box = scene(ego_front(2.0), vec![], vec![walker]);
+    assert!(!ego_box.ego_collides(&m), "stopped in front");
+    assert_eq!(ped_speed(&m, ego_front(2.0), vec![], walker), 0.0);
+    assert!(
+        walker.pos.x > -1.0,
+        "it crossed the other lane: {:?}",
+        walker.pos
+    );
+    let close = ped_on(&m, "C_c1", 4.0, 1.0);
     assert_eq!(
-        speed(car_on(&m, "WE", 41.0, 6.0, true)),
+        ped_speed(&m, ego_front(2.0), vec![], west_near),
         0.0,
         "waits at the kerb"
     );
-    // The same car standing still, or far away, does not stop the pedestrian.
-    assert_eq!(
-        speed(car_on(&m, "WE", 41.0, 0.0, true)),
-        p.pedestrian.v_walk
-    );
-    assert_eq!(
-        speed(car_on(&m, "WE", 21.0, 2.0, true)),
-        p.pedestrian.v_walk
-    );
-    // Once on the road the pedestrian keeps walking whatever comes.
-    let on_road = ped_on(&m, "C_c0", 3.0, 1.0);
-    let sc = scene(
-        ego_at(&m, 41.0, 0.0),
-        vec![car_on(&m, "WE", 41.0, 6.0, true)],
-        vec![on_road],
-    );
-    let idx = SceneIndex::new(&m, &sc);
-    assert_eq!(pedestrian_speed(&m, &p, &sc, &idx, 0), p.pedestrian.v_walk);
+    // d = 0.8 and d = 0 (the stop line): not registered, both walk (SUMO: "free" or "HIT").
+    for d in [0.0, 0.8] {
+        assert_eq!(
+            ped_speed(&m, ego_front(d), vec![], west_near),
+            p.pedestrian.v_walk
+        );
+        assert_eq!(
+            ped_speed(&m, ego_front(d), vec![], close),
+            p.pedestrian.v_walk
+        );
+    }
+    // A WE car standing on the west crossing (waiting inside the junction) blocks it too.
+    let car = car_on(&m, "WE", 43.8, 0.0, true);
+    let south = ped_on(&m, "C_c2", 4.8, 1.0); // walking south on the west crossing
+    let v = ped_speed(&m, ego_at(&m, 41.0, 0.0), vec![car], south);
+    assert!(v < 0.6, "slows to stop in front of the car: {v}");
+}
+
+#[test]
+fn priority_cars_wait_for_an_ego_on_the_junction_where_sumo_does() {
+    let m = map();
+    let p = Params::default();
+    let line = m.ego().stop_line_s;
+    let run = |route: &str, d: f64| -> (f64, f64) {
+        // A car 30 m out at 6 m/s, ego standing with its front d past the line; simulate the
+        // car alone (no noise) for 25 s.
+        let (mut s, mut v) = (20.0, 6.0);
+        for _ in 0..250 {
+            let sc = scene(
+                ego_at(&m, line + d - 2.0, 0.0),
+                vec![car_on(&m, route, s, v, true)],
+                vec![],
+            );
+            let idx = SceneIndex::new(&m, &sc);
+            let a = driver_accel(&m, &p, &p.car, &sc, &idx, Agent::Car(0));
+            (s, v) = advance(s, v, a, p.dt, p.speed_limit);
+        }
+        (s + 2.0, v) // front, speed
+    };
+    // d = 0: not on the junction, both pass.
+    assert!(run("WE", 0.0).0 > 80.0);
+    assert!(run("EW", 0.0).0 > 80.0);
+    // d = 0.5: WE waits inside the junction past the west crossing (SUMO's IDM car: front
+    // 46.88; here 46.4), ES inside before the ego's lane (SUMO 48.17; here 48.6), EW at its
+    // stop line (SUMO 42.9; here 42.9).
+    let (we, vwe) = run("WE", 0.5);
+    assert!(vwe < 0.05 && we > 46.0 && we < 47.0, "WE front {we}");
+    let (es, ves) = run("ES", 0.5);
+    assert!(ves < 0.05 && es > 48.0 && es < 49.0, "ES front {es}");
+    let (ew, vew) = run("EW", 0.5);
+    assert!(vew < 0.05 && ew > 42.5 && ew <= 43.0, "EW front {ew}");
+}
+
+#[test]
+fn rule_based_ego_commits_once_past_the_line() {
+    let m = map();
+    let p = Params::default();
+    let line = m.ego().stop_line_s;
+    let decide = |ego: EgoState, cars: Vec<Car>, peds: Vec<Pedestrian>| {
+        let sc = scene(ego, cars, peds).without_routes();
+        let idx = SceneIndex::new(&m, &sc);
+        driver_accel(&m, &p, &p.ego, &sc, &idx, Agent::Ego)
+    };
+    let close_ew = car_on(&m, "EW", 33.0, 8.0, true); // ~1.5 s from the zone
+    // At the line: waits. 0.5 m past it: goes on, the car can stop for it.
+    assert!(decide(ego_at(&m, line - 2.0, 0.0), vec![close_ew], vec![]) < 0.0);
+    let past = decide(ego_at(&m, line - 1.5, 1.0), vec![close_ew], vec![]);
+    assert!(past > 0.0, "past the line it goes through: {past}");
+    // A car that can no longer stop before its wait point does stop it, before the zone.
+    let late = car_on(&m, "WE", 41.5, 8.0, true);
+    let stopped = decide(ego_at(&m, 41.2, 2.0), vec![late], vec![]);
+    assert!(stopped < -1.0, "{stopped}");
+    let free = decide(ego_at(&m, 41.2, 2.0), vec![], vec![]);
+    assert!(free > 0.0, "{free}");
+    // At the line it waits for a pedestrian on the exit (west) crossing, so that it does not
+    // have to stop inside the junction for it.
+    let west = ped_on(&m, "C_c2", 1.0, -1.0);
+    assert!(decide(ego_at(&m, line - 2.0, 0.0), vec![], vec![west]) <= 0.0);
+    assert!(decide(ego_at(&m, line - 2.0, 0.0), vec![], vec![]) > 0.0);
 }
 
 #[test]

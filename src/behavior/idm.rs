@@ -2,23 +2,28 @@
 
 use crate::params::DriverParams;
 
-/// IDM acceleration behind a leader at bumper gap `gap` moving at `v_lead`, or the free-road
-/// speed tracker `k (v_des - v)` without one (as the paper's simulator). Clamped to
-/// [-d_max, a_max]; a non-positive gap brakes at -d_max.
+/// IDM's free-road term a_max (1 - (v / v_des)^δ), the acceleration without a leader. SUMO's
+/// `carFollowModel="IDM"` computes exactly this (sumo-behaviour-notes §1).
+pub fn idm_free(p: &DriverParams, v: f64, v_des: f64) -> f64 {
+    let free = if v_des > 0.0 {
+        (v.max(0.0) / v_des).powf(p.delta)
+    } else {
+        1.0
+    };
+    p.a_max * (1.0 - free)
+}
+
+/// IDM acceleration behind a leader at bumper gap `gap` moving at `v_lead`, or IDM's free-road
+/// term without one. Clamped to [-d_max, a_max]; a non-positive gap brakes at -d_max.
 pub fn idm_accel(p: &DriverParams, v: f64, v_des: f64, leader: Option<(f64, f64)>) -> f64 {
     let a = match leader {
-        None => p.k_spd * (v_des - v),
+        None => idm_free(p, v, v_des),
         Some((gap, _)) if gap <= 0.0 => -p.d_max,
         Some((gap, v_lead)) => {
             let dv = v - v_lead;
             let s_star = (p.s_min + v * p.headway + v * dv / (2.0 * (p.a_max * p.b_comf).sqrt()))
                 .max(p.s_min);
-            let free = if v_des > 0.0 {
-                (v / v_des).powf(p.delta)
-            } else {
-                1.0
-            };
-            p.a_max * (1.0 - free - (s_star / gap).powi(2))
+            idm_free(p, v, v_des) - p.a_max * (s_star / gap).powi(2)
         }
     };
     a.clamp(-p.d_max, p.a_max)
@@ -31,12 +36,7 @@ pub fn stop_accel(p: &DriverParams, v: f64, dist: f64) -> f64 {
         return -p.d_max;
     }
     let s_star = p.stop_margin + v * p.headway + v * v / (2.0 * (p.a_max * p.b_comf).sqrt());
-    let free = if p.v_des > 0.0 {
-        (v / p.v_des).powf(p.delta)
-    } else {
-        1.0
-    };
-    (p.a_max * (1.0 - free - (s_star / dist).powi(2))).clamp(-p.d_max, p.a_max)
+    (idm_free(p, v, p.v_des) - p.a_max * (s_star / dist).powi(2)).clamp(-p.d_max, p.a_max)
 }
 
 /// Time to cover `dist` starting at speed `v` with constant acceleration `a` up to `v_max`.

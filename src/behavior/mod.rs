@@ -14,7 +14,7 @@ use crate::map::{Map, RouteId, RouteMatch};
 use crate::params::{DriverParams, Params};
 use crate::scene::{EntityId, Scene};
 
-pub use idm::{advance, idm_accel, noise_applies, stop_accel, ttc_with_accel};
+pub use idm::{advance, idm_accel, idm_free, noise_applies, stop_accel, ttc_with_accel};
 
 /// Which vehicle of a scene a rule is evaluated for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,11 +97,38 @@ impl SceneIndex {
     }
 }
 
-/// How far a bumper must reach into a crossing for the vehicle to be on it (m).
-const ON_CROSSING_TOLERANCE: f64 = 0.1;
+/// Gap SUMO's striping pedestrians keep to a vehicle (`pedestrian.striping.mingap-to-vehicle`),
+/// also how far short of a crossing's centre line a vehicle's front registers with them (m).
+pub const PED_VEHICLE_GAP: f64 = 0.25;
 
 /// Below this speed a vehicle counts as standing (m/s).
 const STOPPED_SPEED: f64 = 0.1;
+
+/// Whether a front bumper at arc length `front` is past the route's stop line, which is where
+/// SUMO puts a vehicle on the junction: the end of its approach lane (sumo-behaviour-notes §2:
+/// 0.2 m past it suffices, exactly on it does not).
+pub fn front_on_junction(map: &Map, route: RouteId, front: f64) -> bool {
+    front > map.routes[route].stop_line_s
+}
+
+/// Whether a vehicle of length `length` with its centre at `s` on `route` stands on the junction
+/// or on one of the route's crossings: its front past the stop line and its rear not yet past
+/// the junction's exit or the far edge of the route's last crossing.
+pub fn on_junction(map: &Map, route: RouteId, s: f64, length: f64) -> bool {
+    let r = &map.routes[route];
+    let clear = r
+        .crossings
+        .iter()
+        .map(|rc| rc.s + rc.half_extent)
+        .fold(r.junction_exit_s, f64::max);
+    front_on_junction(map, route, s + length / 2.0) && s - length / 2.0 < clear
+}
+
+/// [`on_junction`] for the ego at arc length `s`: the states in which the ego makes SUMO's
+/// priority traffic wait and must not stand unless it can clear.
+pub fn ego_on_junction(map: &Map, s: f64) -> bool {
+    on_junction(map, map.ego_route, s, map.vtypes.ego.length)
+}
 
 /// The state a driver rule needs about the vehicle it drives.
 #[derive(Debug, Clone, Copy)]
@@ -147,18 +174,13 @@ pub fn driver_accel(
     let v_des = driver.v_des.min(params.speed_limit);
     let front = me.s + me.half_len;
 
-    let idm = match leader_gap(map, scene, idx, &me) {
-        Some((gap, v_lead)) => idm_accel(driver, me.v, v_des, Some((gap, v_lead))),
-        None => idm_accel(driver, me.v, v_des, None),
-    };
-    let mut a = idm;
+    let mut a = idm_accel(driver, me.v, v_des, leader_gap(map, scene, idx, &me));
 
     // Intersection rule, until the vehicle has left every conflict zone.
     let passed = route.foes.iter().all(|c| me.s > c.end);
     if !passed {
         // Committed once it cannot stop before the first zone where it must yield anymore
-        // (the original: within 7.5 m of the centre). Before that it stops at the stop line,
-        // or just before that zone once its front is past the line.
+        // (the original: within 7.5 m of the centre).
         let zone = route
             .foes
             .iter()
@@ -167,15 +189,28 @@ pub fn driver_accel(
             .fold(f64::INFINITY, f64::min);
         let committed = zone <= 0.0 || me.v * me.v / (2.0 * driver.d_max) >= zone;
         let j = junction_state(map, params, driver, idx, &me);
-        if !j.gap_ok && !committed {
-            let dist = if front <= route.stop_line_s {
-                route.stop_line_s - front
-            } else {
-                zone
-            };
-            a = a.min(stop_accel(driver, me.v, dist));
+        if !front_on_junction(map, me.route, front) {
+            // Before the line: stop at it unless every foe leaves the gap. The ego also waits
+            // there while a pedestrian is on one of its crossings, so that it never has to stop
+            // inside the junction for one.
+            let hold = !j.gap_ok
+                || (agent == Agent::Ego
+                    && route
+                        .crossings
+                        .iter()
+                        .any(|rc| pedestrian_pending(map, scene, rc.crossing)));
+            if hold && !committed {
+                a = a.min(stop_accel(driver, me.v, route.stop_line_s - front));
+            }
+        } else if !j.gap_ok && !committed {
+            // On the junction it goes through (SUMO's foes wait for it); only a foe that will
+            // not wait (it cannot stop any more) stops it, just before that zone.
+            a = a.min(stop_accel(driver, me.v, zone));
         }
         if let Some(dist) = j.occupied_ahead {
+            a = a.min(stop_accel(driver, me.v, dist));
+        }
+        if let Some(dist) = j.blocker_ahead {
             a = a.min(stop_accel(driver, me.v, dist));
         }
         if j.yield_inside && me.v > 0.0 {
@@ -189,18 +224,22 @@ pub fn driver_accel(
         if front > near_edge {
             continue; // committed: already on or past the crossing
         }
-        let crossing = &map.crossings[rc.crossing];
-        let waiting_for = scene.pedestrians.iter().any(|p| {
-            p.on.is_some_and(|on| {
-                on.crossing == rc.crossing
-                    && progress(crossing, on.s, on.dir).0 < crossing_exit(crossing, on.dir)
-            })
-        });
-        if waiting_for {
+        if pedestrian_pending(map, scene, rc.crossing) {
             a = a.min(stop_accel(driver, me.v, near_edge - front));
         }
     }
     a.clamp(-driver.d_max, driver.a_max)
+}
+
+/// Whether a pedestrian is on crossing `k` (sidewalk approach included) and has not yet left
+/// its road part.
+fn pedestrian_pending(map: &Map, scene: &Scene, k: usize) -> bool {
+    let crossing = &map.crossings[k];
+    scene.pedestrians.iter().any(|p| {
+        p.on.is_some_and(|on| {
+            on.crossing == k && progress(crossing, on.s, on.dir).0 < crossing_exit(crossing, on.dir)
+        })
+    })
 }
 
 /// Bumper-to-bumper gap and speed of the nearest road user ahead in the vehicle's path:
@@ -242,13 +281,61 @@ fn leader_gap(map: &Map, scene: &Scene, idx: &SceneIndex, me: &Me) -> Option<(f6
 /// What the time-to-collision intersection rule sees for one driver.
 #[derive(Debug, Clone, Copy)]
 struct JunctionState {
-    /// Every foe `me` must yield to, and that has not yet left its conflict zone, needs at
-    /// least the threshold to reach it, accelerating at `ttc_accel` (0 if already inside).
+    /// Every foe `me` must yield to, that has not yet left its conflict zone and will not wait
+    /// for `me`, needs at least the threshold to reach it, accelerating at `ttc_accel` (0 if
+    /// already inside).
     gap_ok: bool,
     /// Distance to the nearest conflict zone ahead that a foe currently occupies.
     occupied_ahead: Option<f64>,
+    /// Distance to where `me` waits for a foe that stands on the junction and must yield to it
+    /// (SUMO's drivers wait for any vehicle on the junction until it has left their path).
+    blocker_ahead: Option<f64>,
     /// `me` is inside a zone together with a moving foe it must yield to: brake.
     yield_inside: bool,
+}
+
+/// Where a driver on `route`, centre at `s`, waits for a foe standing on the junction across
+/// conflict `c`, as a distance ahead (for [`stop_accel`]): at its stop line when the foe's
+/// route merges into its own and it has not passed the line (SUMO's far-lane car), otherwise
+/// just before the conflict zone (SUMO's near-lane car waits inside the junction).
+fn blocker_wait_distance(
+    map: &Map,
+    route: RouteId,
+    c: &crate::map::Conflict,
+    s: f64,
+    front: f64,
+) -> f64 {
+    let r = &map.routes[route];
+    let merge = r.lanes.last() == map.routes[c.foe].lanes.last();
+    if merge && front <= r.stop_line_s {
+        r.stop_line_s - front
+    } else {
+        c.start - s
+    }
+}
+
+/// Distance at which a driver on `route` (centre `s`, front `front`, speed `v`, hardest brake
+/// `d_max`) waits for a vehicle on `blocker` route at centre `bs` with front `b_front`: `Some`
+/// when the blocker is on the junction and has not left their conflict zone, the driver does
+/// not yield to it, has not entered that zone and can still stop before its wait point.
+#[allow(clippy::too_many_arguments)]
+fn waits_for_blocker(
+    map: &Map,
+    route: RouteId,
+    s: f64,
+    front: f64,
+    v: f64,
+    d_max: f64,
+    blocker: RouteId,
+    bs: f64,
+    b_front: f64,
+) -> Option<f64> {
+    let c = map.routes[route].foes.iter().find(|c| c.foe == blocker)?;
+    if c.yields || s >= c.start || bs > c.foe_end || !front_on_junction(map, blocker, b_front) {
+        return None;
+    }
+    let d = blocker_wait_distance(map, route, c, s, front);
+    (d >= 0.0 && v * v / (2.0 * d_max) <= d).then_some(d)
 }
 
 fn junction_state(
@@ -259,15 +346,22 @@ fn junction_state(
     me: &Me,
 ) -> JunctionState {
     let foes = &map.routes[me.route].foes;
+    let my_front = me.s + me.half_len;
     let mut st = JunctionState {
         gap_ok: true,
         occupied_ahead: None,
+        blocker_ahead: None,
         yield_inside: false,
     };
+    let min_into = |x: &mut Option<f64>, d: f64| *x = Some(x.map_or(d, |y| y.min(d)));
     for (slot, o) in idx.vehicles.iter().enumerate() {
         if slot == me.slot {
             continue;
         }
+        let foe_driver = match o.agent {
+            Agent::Ego => &params.ego,
+            Agent::Car(_) => &params.car,
+        };
         for m in &o.routes {
             let Some(c) = foes.iter().find(|c| c.foe == m.route) else {
                 continue;
@@ -275,16 +369,42 @@ fn junction_state(
             if m.s > c.foe_end || me.s > c.end {
                 continue; // one of the two has left this conflict zone
             }
+            let o_front = m.s + o.length / 2.0;
+            if let Some(d) = waits_for_blocker(
+                map,
+                me.route,
+                me.s,
+                my_front,
+                me.v,
+                driver.d_max,
+                m.route,
+                m.s,
+                o_front,
+            ) {
+                min_into(&mut st.blocker_ahead, d);
+            }
+            // The foe waits for `me` (standing on the junction): no gap is needed from it.
+            let waits = waits_for_blocker(
+                map,
+                m.route,
+                m.s,
+                o_front,
+                o.speed,
+                foe_driver.d_max,
+                me.route,
+                me.s,
+                my_front,
+            )
+            .is_some();
             let inside = m.s >= c.foe_start;
             if inside {
                 if me.s < c.start {
-                    let d = c.start - me.s;
-                    st.occupied_ahead = Some(st.occupied_ahead.map_or(d, |x: f64| x.min(d)));
-                } else if c.yields && o.speed > STOPPED_SPEED {
+                    min_into(&mut st.occupied_ahead, c.start - me.s);
+                } else if c.yields && o.speed > STOPPED_SPEED && !waits {
                     st.yield_inside = true;
                 }
             }
-            if c.yields {
+            if c.yields && !waits {
                 let ttc = if inside {
                     0.0
                 } else {
@@ -327,9 +447,14 @@ fn crossing_entry(c: &crate::map::Crossing, dir: f64) -> f64 {
     }
 }
 
-/// Walking speed a pedestrian chooses: cross at the walking speed, but before stepping onto
-/// the road wait at the kerb while a vehicle is on the crossing or would reach it within the
-/// waiting time-to-collision.
+/// Walking speed a pedestrian chooses, as SUMO's striping pedestrians at a zebra (priority)
+/// crossing (sumo-behaviour-notes §3): they have the right of way and walk at the walking
+/// speed whatever approaches. A vehicle counts only once it stands on the crossing with its
+/// front at least [`PED_VEHICLE_GAP`] short of where its route meets the crossing's centre line
+/// (and its rear not that far past it); it is then an obstacle across the whole crossing
+/// width, over its own extent along the crossing. A pedestrian walking towards it stops
+/// [`PED_VEHICLE_GAP`] before it, or at the kerb when that point is not on the road. Short of
+/// that threshold the pedestrian walks on, into the vehicle if it is in the way.
 pub fn pedestrian_speed(
     map: &Map,
     params: &Params,
@@ -343,31 +468,43 @@ pub fn pedestrian_speed(
         return pp.v_walk;
     };
     let c = &map.crossings[on.crossing];
-    let (prog, _) = progress(c, on.s, on.dir);
-    let entry = crossing_entry(c, on.dir);
-    if prog >= entry {
-        return pp.v_walk; // on the road or done: keep walking
+    let (prog, len) = progress(c, on.s, on.dir);
+    if prog >= crossing_exit(c, on.dir) {
+        return pp.v_walk; // past the road: walk off
     }
-    let wait = idx.vehicles.iter().any(|o| {
-        o.routes.iter().any(|m| {
-            let r = &map.routes[m.route];
-            r.crossings.iter().any(|rc| {
-                if rc.crossing != on.crossing {
-                    return false;
-                }
-                let front = m.s + o.length / 2.0;
-                let rear = m.s - o.length / 2.0;
-                let (near, far) = (rc.s - rc.half_extent, rc.s + rc.half_extent);
-                if front > near + ON_CROSSING_TOLERANCE && rear < far {
-                    return true; // on the crossing (a front bumper on the stop line is not)
-                }
-                front < near && o.speed > 0.0 && (near - front) / o.speed < pp.ttc_wait
+    let half = map.vtypes.ped.length / 2.0;
+    let mut stop = f64::INFINITY;
+    for o in &idx.vehicles {
+        let registered = o.routes.iter().any(|m| {
+            map.routes[m.route].crossings.iter().any(|rc| {
+                rc.crossing == on.crossing
+                    && m.s + o.length / 2.0 > rc.s - PED_VEHICLE_GAP
+                    && m.s - o.length / 2.0 < rc.s + PED_VEHICLE_GAP
             })
-        })
-    });
-    if !wait {
+        });
+        if !registered {
+            continue;
+        }
+        // The vehicle's extent along the crossing, in walking progress.
+        let near = crate::geometry::OrientedBox::new(o.pos, o.heading, o.length, o.width)
+            .corners()
+            .iter()
+            .map(|&q| {
+                let s = c.path.project(q).s;
+                if on.dir >= 0.0 { s } else { len - s }
+            })
+            .fold(f64::INFINITY, f64::min)
+            - PED_VEHICLE_GAP;
+        if near >= prog + half {
+            stop = stop.min(near - half); // ahead; one already beside or past it walks on
+        }
+    }
+    if !stop.is_finite() {
         return pp.v_walk;
     }
-    let kerb = entry - map.vtypes.ped.length / 2.0;
-    ((kerb - prog) / params.dt).clamp(0.0, pp.v_walk)
+    let entry = crossing_entry(c, on.dir);
+    if prog < entry && stop < entry + half {
+        stop = stop.min(entry - half); // not room on the road: wait at the kerb
+    }
+    ((stop - prog) / params.dt).clamp(0.0, pp.v_walk)
 }

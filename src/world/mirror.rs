@@ -22,11 +22,25 @@ use super::spawn::{self, PedestrianDraw, Populate};
 
 pub use super::spawn::OCCLUDED_START_TRIES;
 
+/// ChaCha stream of the cars' acceleration noise, apart from the world stream's draws (scene,
+/// births) so that both worlds see the same births whatever their cars do. Not one of
+/// [`Stream`]'s values.
+const CAR_NOISE_STREAM: u64 = 16;
+
+/// The generator of an episode's car acceleration noise (the mirror's and SUMO's).
+pub fn car_noise_rng(seed: u64) -> ChaCha8Rng {
+    use rand::SeedableRng;
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(CAR_NOISE_STREAM);
+    r
+}
+
 pub struct MirrorWorld {
     map: Arc<Map>,
     params: Params,
     scenario: Scenario,
     rng: ChaCha8Rng,
+    noise_rng: ChaCha8Rng,
     scene: Scene,
     outcome: Outcome,
     next_id: EntityId,
@@ -46,6 +60,7 @@ impl MirrorWorld {
             params,
             scenario,
             rng: rng(0, Stream::World),
+            noise_rng: car_noise_rng(0),
             scene: Scene {
                 step: 0,
                 ego,
@@ -68,6 +83,7 @@ impl MirrorWorld {
             ));
         }
         self.rng = rng(seed, Stream::World);
+        self.noise_rng = car_noise_rng(seed);
         let max_id = scene
             .cars
             .iter()
@@ -143,6 +159,7 @@ impl MirrorWorld {
 impl World for MirrorWorld {
     fn reset(&mut self, seed: u64) -> Result<()> {
         self.rng = rng(seed, Stream::World);
+        self.noise_rng = car_noise_rng(seed);
         self.next_id = 1;
         self.scene = Scene {
             step: 0,
@@ -185,7 +202,7 @@ impl World for MirrorWorld {
         for (car, a) in self.scene.cars.iter_mut().zip(car_accels) {
             // A car holding its brake at standstill does not creep; otherwise the rule's
             // acceleration gets Gaussian noise (paper §III-A).
-            let noise = self.accel_noise.sample(&mut self.rng);
+            let noise = self.accel_noise.sample(&mut self.noise_rng);
             let a = if noise_applies(car.speed, a) {
                 a + noise
             } else {
