@@ -338,6 +338,41 @@ fn waits_for_blocker(
     (d >= 0.0 && v * v / (2.0 * d_max) <= d).then_some(d)
 }
 
+/// How far ahead a car of `car` length on `route` (centre `s`, speed `v`) stops for the ego at
+/// arc length `ego_s` under the shared junction rules, or `None` when it does not: the ego
+/// stands on the junction and the car waits for it ([`driver_accel`]'s blocker rule), or the
+/// ego is inside their conflict zone, which the car has not entered.
+pub fn car_stop_for_ego(
+    map: &Map,
+    params: &Params,
+    route: RouteId,
+    s: f64,
+    v: f64,
+    ego_s: f64,
+) -> Option<f64> {
+    let c = map.routes[route]
+        .foes
+        .iter()
+        .find(|c| c.foe == map.ego_route)?;
+    let occupied =
+        (ego_s >= c.foe_start && ego_s <= c.foe_end && s < c.start).then_some(c.start - s);
+    let blocker = waits_for_blocker(
+        map,
+        route,
+        s,
+        s + map.vtypes.car.length / 2.0,
+        v,
+        params.car.d_max,
+        map.ego_route,
+        ego_s,
+        ego_s + map.vtypes.ego.length / 2.0,
+    );
+    match (occupied, blocker) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}
+
 fn junction_state(
     map: &Map,
     params: &Params,

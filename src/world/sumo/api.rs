@@ -32,6 +32,11 @@ pub struct StepState {
     pub ego_distance: Option<f64>,
 }
 
+/// SUMO's `departSpeed` value.
+pub fn depart_speed_arg(v: Option<f64>) -> String {
+    v.map_or_else(|| "max".to_string(), |v| format!("{v:.3}"))
+}
+
 #[allow(clippy::too_many_arguments)]
 pub trait SumoApi {
     /// Starts the simulation (first episode of this process) or reloads it with new options
@@ -41,16 +46,22 @@ pub trait SumoApi {
     fn step(&self) -> Result<()>;
     fn time(&self) -> Result<f64>;
     fn route_add(&self, id: &str, edges: &[String]) -> Result<()>;
-    /// Inserts a vehicle now at a lane position of its route's first edge (front bumper).
+    /// Inserts a vehicle now at a lane position of its route's first edge (front bumper), at
+    /// `depart_speed`, or with `None` at the largest speed SUMO deems safe there ("max").
     fn vehicle_add(
         &self,
         id: &str,
         route: &str,
         vtype: &str,
         depart_pos: f64,
-        depart_speed: f64,
+        depart_speed: Option<f64>,
     ) -> Result<()>;
     fn vehicle_set_speed(&self, id: &str, v: f64) -> Result<()>;
+    /// Replaces the speed a vehicle ended the last step with, without a TraCI speed override:
+    /// its own model acts on it from the next step (`vehicle.setPreviousSpeed`).
+    fn vehicle_set_previous_speed(&self, id: &str, v: f64) -> Result<()>;
+    /// SUMO's speed mode bits (`vehicle.setSpeedMode`).
+    fn vehicle_set_speed_mode(&self, id: &str, mode: i32) -> Result<()>;
     /// Speed mode 0 (no safety checks) and lane-change mode 0.
     fn vehicle_take_control(&self, id: &str) -> Result<()>;
     fn vtype_decel_min_gap(&self, vtype: &str) -> Result<(f64, f64)>;

@@ -95,6 +95,7 @@ pub struct Sumo {
     veh_speed: Py<PyAny>,
     veh_distance: Py<PyAny>,
     veh_set_speed: Py<PyAny>,
+    veh_set_prev_speed: Py<PyAny>,
     veh_speed_mode: Py<PyAny>,
     veh_lc_mode: Py<PyAny>,
     vtype_decel: Py<PyAny>,
@@ -147,6 +148,7 @@ impl Sumo {
                 veh_speed: get("vehicle.getSpeed")?,
                 veh_distance: get("vehicle.getDistance")?,
                 veh_set_speed: get("vehicle.setSpeed")?,
+                veh_set_prev_speed: get("vehicle.setPreviousSpeed")?,
                 veh_speed_mode: get("vehicle.setSpeedMode")?,
                 veh_lc_mode: get("vehicle.setLaneChangeMode")?,
                 vtype_decel: get("vehicletype.getDecel")?,
@@ -254,7 +256,7 @@ impl Sumo {
         route: &str,
         vtype: &str,
         depart_pos: f64,
-        depart_speed: f64,
+        depart_speed: Option<f64>,
     ) -> Result<()> {
         Python::attach(|py| {
             let kw = PyDict::new(py);
@@ -262,7 +264,7 @@ impl Sumo {
             set("typeID", vtype.into())
                 .and_then(|_| set("depart", "now".into()))
                 .and_then(|_| set("departPos", format!("{depart_pos:.3}")))
-                .and_then(|_| set("departSpeed", format!("{depart_speed:.3}")))
+                .and_then(|_| set("departSpeed", super::api::depart_speed_arg(depart_speed)))
                 .and_then(|_| set("departLane", "best".into()))
                 .and_then(|_| self.veh_add.bind(py).call((id, route), Some(&kw)))
                 .map(|_| ())
@@ -300,6 +302,26 @@ impl Sumo {
                 .call1((id, v))
                 .map(|_| ())
                 .map_err(|e| err(py, "setSpeed", e))
+        })
+    }
+
+    pub fn vehicle_set_previous_speed(&self, id: &str, v: f64) -> Result<()> {
+        Python::attach(|py| {
+            self.veh_set_prev_speed
+                .bind(py)
+                .call1((id, v))
+                .map(|_| ())
+                .map_err(|e| err(py, "setPreviousSpeed", e))
+        })
+    }
+
+    pub fn vehicle_set_speed_mode(&self, id: &str, mode: i32) -> Result<()> {
+        Python::attach(|py| {
+            self.veh_speed_mode
+                .bind(py)
+                .call1((id, mode))
+                .map(|_| ())
+                .map_err(|e| err(py, "setSpeedMode", e))
         })
     }
 
@@ -491,12 +513,18 @@ impl SumoApi for Sumo {
         route: &str,
         vtype: &str,
         depart_pos: f64,
-        depart_speed: f64,
+        depart_speed: Option<f64>,
     ) -> Result<()> {
         Sumo::vehicle_add(self, id, route, vtype, depart_pos, depart_speed)
     }
     fn vehicle_set_speed(&self, id: &str, v: f64) -> Result<()> {
         Sumo::vehicle_set_speed(self, id, v)
+    }
+    fn vehicle_set_previous_speed(&self, id: &str, v: f64) -> Result<()> {
+        Sumo::vehicle_set_previous_speed(self, id, v)
+    }
+    fn vehicle_set_speed_mode(&self, id: &str, mode: i32) -> Result<()> {
+        Sumo::vehicle_set_speed_mode(self, id, mode)
     }
     fn vehicle_take_control(&self, id: &str) -> Result<()> {
         Sumo::vehicle_take_control(self, id)

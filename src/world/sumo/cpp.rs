@@ -25,6 +25,8 @@ unsafe extern "C" {
         depart_speed: *const c_char,
     ) -> c_int;
     fn st_vehicle_set_speed(id: *const c_char, v: f64) -> c_int;
+    fn st_vehicle_set_previous_speed(id: *const c_char, v: f64) -> c_int;
+    fn st_vehicle_set_speed_mode(id: *const c_char, mode: c_int) -> c_int;
     fn st_vehicle_take_control(id: *const c_char) -> c_int;
     fn st_vtype(vtype: *const c_char, decel: *mut f64, min_gap: *mut f64) -> c_int;
     fn st_person_add_walk(
@@ -188,12 +190,12 @@ impl SumoApi for SumoCpp {
         route: &str,
         vtype: &str,
         depart_pos: f64,
-        depart_speed: f64,
+        depart_speed: Option<f64>,
     ) -> Result<()> {
         let (i, r, t) = (cs(id)?, cs(route)?, cs(vtype)?);
         let (p, v) = (
             cs(&format!("{depart_pos:.3}"))?,
-            cs(&format!("{depart_speed:.3}"))?,
+            cs(&super::api::depart_speed_arg(depart_speed))?,
         );
         // SAFETY: pointers alive for the call.
         let rc =
@@ -205,6 +207,24 @@ impl SumoApi for SumoCpp {
         let i = cs(id)?;
         // SAFETY: pointer alive for the call.
         check(unsafe { st_vehicle_set_speed(i.as_ptr(), v) }, "setSpeed")
+    }
+
+    fn vehicle_set_previous_speed(&self, id: &str, v: f64) -> Result<()> {
+        let i = cs(id)?;
+        // SAFETY: pointer alive for the call.
+        check(
+            unsafe { st_vehicle_set_previous_speed(i.as_ptr(), v) },
+            "setPreviousSpeed",
+        )
+    }
+
+    fn vehicle_set_speed_mode(&self, id: &str, mode: i32) -> Result<()> {
+        let i = cs(id)?;
+        // SAFETY: pointer alive for the call.
+        check(
+            unsafe { st_vehicle_set_speed_mode(i.as_ptr(), mode) },
+            "setSpeedMode",
+        )
     }
 
     fn vehicle_take_control(&self, id: &str) -> Result<()> {

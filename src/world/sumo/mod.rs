@@ -20,6 +20,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 
 use crate::error::{Error, Result};
 use crate::geometry::{Vec2, unit, v2, wrap_angle};
@@ -30,6 +31,7 @@ use crate::scene::{Car, EgoState, EntityId, Outcome, Pedestrian, Scene};
 use crate::seed::{Stream, rng, splitmix64};
 
 use super::World;
+use super::mirror::car_noise_rng;
 use super::spawn::{self, PedestrianDraw, Populate};
 pub use api::SumoApi;
 pub use bridge::{Backend, INSTALL_HINT, Sumo};
@@ -102,6 +104,11 @@ pub struct SumoStats {
     pub insert_failures: u64,
     /// Initial cars the mirror would place inside the junction, which SUMO cannot.
     pub skipped_in_junction: u64,
+    /// Car-steps under the hold of [`SumoWorld::hold_cars_out_of_occupied_zones`].
+    pub held_car_steps: u64,
+    /// Cars drawn with their front closer to the stop line than SUMO inserts (minGap + 0.5 m)
+    /// or past it, inserted that far back instead.
+    pub moved_back: u64,
     /// Time in `load` (reset), in `simulation.step`, reading the state, and in the ego's
     /// commands and the collision query.
     pub load_time: Duration,
@@ -111,6 +118,16 @@ pub struct SumoStats {
     /// Time inserting the scenario's demand (vehicle.add, person.add + walking stage).
     pub spawn_time: Duration,
 }
+
+/// SUMO's default speed mode, and the one of a car under [`SumoWorld::hold_cars_out_of_occupied_zones`]:
+/// safe speed, maximum acceleration, right of way and red lights respected (bits 0, 1, 3, 4),
+/// its `decel` not (bit 2): the mirror's drivers brake up to d_max.
+const DEFAULT_SPEED_MODE: i32 = 31;
+const HELD_SPEED_MODE: i32 = 27;
+
+/// How much more than its minGap before the stop line SUMO needs to insert an IDM car at all
+/// (measured: at 1.0 m it refuses even a standing car, at 1.5 m it accepts 0.33 m/s).
+const INSERT_MARGIN: f64 = 0.5;
 
 /// A pedestrian's end of a crossing: the sidewalk edge there and the junction-side position.
 #[derive(Debug, Clone)]
@@ -126,6 +143,12 @@ struct CrossingEnd {
 struct CarInfo {
     id: EntityId,
     route: RouteId,
+    /// Its speed at the end of the last step as the mirror would have it (noise included), or
+    /// before its first step the speed drawn for it.
+    speed: f64,
+    /// The speed SUMO inserted it with (the drawn one, or lower: see [`SumoWorld::add_car`]),
+    /// until it first appears in the scene.
+    inserted: Option<f64>,
 }
 
 pub struct SumoWorld {
@@ -136,12 +159,17 @@ pub struct SumoWorld {
     sumo: Box<dyn SumoApi>,
     binary: String,
     rng: ChaCha8Rng,
+    /// The cars' acceleration noise (the mirror's stream and law).
+    noise_rng: ChaCha8Rng,
+    accel_noise: Normal<f64>,
     scene: Scene,
     outcome: Outcome,
     next_id: EntityId,
     cars: HashMap<String, CarInfo>,
     /// Cars past the window: still in SUMO, no longer read.
     gone: std::collections::HashSet<String>,
+    /// Cars under a speed command that keeps them out of a conflict zone the ego occupies.
+    held: std::collections::HashSet<String>,
     /// The ego speed last sent to SUMO (a speed command holds until changed).
     commanded: f64,
     persons: HashMap<String, EntityId>,
@@ -151,7 +179,6 @@ pub struct SumoWorld {
     placed: Vec<Vec2>,
     /// Per crossing: the ends at path s = 0 and s = length.
     ends: Vec<[CrossingEnd; 2]>,
-    car_decel: f64,
     car_min_gap: f64,
     ego_s0: f64,
     last_sumo_collision: bool,
@@ -200,6 +227,8 @@ impl SumoWorld {
             (Box::new(Sumo::open(Backend::Libsumo)?), "sumo".to_string())
         };
         let ends = Self::crossing_ends(&map)?;
+        let accel_noise = Normal::new(0.0, params.car_accel_noise.max(0.0))
+            .map_err(|e| Error::InvalidArgument(format!("car acceleration noise: {e}")))?;
         let ego_s0 = map.ego().stop_line_s - map.vtypes.ego.length / 2.0;
         let ego = Self::ego_state(&map, ego_s0);
         Ok(SumoWorld {
@@ -217,16 +246,18 @@ impl SumoWorld {
             sumo,
             binary,
             rng: rng(0, Stream::World),
+            noise_rng: car_noise_rng(0),
+            accel_noise,
             outcome: Outcome::Running,
             next_id: 1,
             cars: HashMap::new(),
             gone: Default::default(),
+            held: Default::default(),
             commanded: -1.0,
             persons: HashMap::new(),
             pending: vec![],
             placed: vec![],
             ends,
-            car_decel: 4.5,
             car_min_gap: 1.0,
             ego_s0,
             last_sumo_collision: false,
@@ -373,15 +404,6 @@ impl SumoWorld {
         a
     }
 
-    /// Largest speed at which SUMO accepts a car `gap` metres before a junction it may have to
-    /// stop at: it must stop `minGap` (1 m) before the line with its decel, and moves one step
-    /// first. Measured against SUMO's insertion check, which accepts about 0.2 m/s more.
-    fn insert_speed_limit(&self, gap: f64) -> f64 {
-        let (b, dt) = (self.car_decel, self.params.dt);
-        let gap = (gap - self.car_min_gap).max(0.0);
-        b * (-dt + (dt * dt + 2.0 * gap / b).sqrt())
-    }
-
     fn new_id(&mut self) -> EntityId {
         let id = self.next_id;
         self.next_id += 1;
@@ -397,13 +419,25 @@ impl SumoWorld {
         let last = r.lanes.len() - 1;
         let exit_start = r.lane_start[last];
         let front = s + half;
+        // SUMO refuses a departure above the type's maxSpeed (the IDM's v0) and, on the approach
+        // lane, one from which its IDM could not stop before the line; it also refuses any car
+        // less than about its minGap + 0.5 m before the line. So a car is inserted at SUMO's
+        // largest safe speed there ("max"), at most that far forward, and gets its drawn speed
+        // back once inserted (`apply_car_noise`).
+        let v_cap = self.params.car.v_des;
         let (sumo_route, pos, speed) = if front <= first_len + half {
             // On the approach lane (a front beyond the stop line is put on it).
-            let pos = front.min(first_len);
-            let vmax = self.insert_speed_limit(first_len - pos);
-            (r.id.clone(), pos, v.min(vmax))
+            let max_pos = first_len - (self.car_min_gap + INSERT_MARGIN);
+            if front > max_pos {
+                self.stats.moved_back += 1;
+            }
+            (r.id.clone(), front.min(max_pos), None)
         } else if s - half >= exit_start {
-            (format!("{}__exit", r.id), front - exit_start, v)
+            (
+                format!("{}__exit", r.id),
+                front - exit_start,
+                Some(v.min(v_cap)),
+            )
         } else {
             // SUMO cannot insert a vehicle on a junction's internal lane.
             self.stats.skipped_in_junction += 1;
@@ -415,7 +449,15 @@ impl SumoWorld {
         self.sumo
             .vehicle_add(&vid, &sumo_route, "car", pos, speed)?;
         self.stats.spawn_time += t.elapsed();
-        self.cars.insert(vid.clone(), CarInfo { id, route });
+        self.cars.insert(
+            vid.clone(),
+            CarInfo {
+                id,
+                route,
+                speed: v,
+                inserted: Some(speed.unwrap_or(0.0)),
+            },
+        );
         self.pending.push(vid);
         self.placed.push(r.pose(s).0);
         Ok(true)
@@ -487,7 +529,68 @@ impl SumoWorld {
         self.sumo.step()?;
         self.stats.step_time += t.elapsed();
         self.stats.steps += 1;
-        self.read_scene()
+        self.read_scene()?;
+        self.apply_car_noise()
+    }
+
+    /// The paper's acceleration noise on SUMO's IDM cars, which have none (sigma does nothing
+    /// for IDM): each step, as the mirror, N(0, σ²) is added to the acceleration SUMO's model
+    /// chose, except while a car holds its brake at standstill, and the resulting speed replaces
+    /// SUMO's with `setPreviousSpeed` (no TraCI override: SUMO's IDM, junction and pedestrian
+    /// rules act on it from the next step). The noise thus enters SUMO's position one step
+    /// (0.1 s) later than the mirror's. The same step gives a car above v0 (drawn at up to
+    /// 8 m/s; SUMO clamps a vehicle to its type's maxSpeed) the mirror's IDM slow-down while
+    /// SUMO holds it at v0, and a car inserted slower than drawn its drawn speed back. The
+    /// noise is drawn for every car of the scene in id order, from its own stream.
+    fn apply_car_noise(&mut self) -> Result<()> {
+        let (dt, limit, v_cap) = (
+            self.params.dt,
+            self.params.speed_limit,
+            self.params.car.v_des,
+        );
+        let driver = self.params.car;
+        let names: HashMap<EntityId, String> = self
+            .cars
+            .iter()
+            .map(|(vid, info)| (info.id, vid.clone()))
+            .collect();
+        for car in &mut self.scene.cars {
+            let Some(info) = names.get(&car.id).and_then(|vid| self.cars.get_mut(vid)) else {
+                continue;
+            };
+            let vid = &names[&car.id];
+            let (prev, v_sumo) = (info.speed, car.speed);
+            if info.inserted.take().is_some() {
+                // Inserted at the end of this step (SUMO inserts after moving, as the mirror's
+                // births come after its moves): it has not moved; it gets its drawn speed.
+                if (prev - v_sumo).abs() > 1e-9 {
+                    self.sumo.vehicle_set_previous_speed(vid, prev)?;
+                    car.speed = prev;
+                }
+                continue;
+            }
+            let noise = self.accel_noise.sample(&mut self.noise_rng);
+            let base = if prev > v_cap + 1e-9 && v_sumo >= v_cap - 1e-9 {
+                // Held at maxSpeed by SUMO: the mirror's free-road law from above v0.
+                prev + dt * crate::behavior::idm_free(&driver, prev, v_cap)
+            } else {
+                v_sumo
+            }
+            .clamp(0.0, limit);
+            let v = if crate::behavior::noise_applies(prev, (base - prev) / dt) {
+                (base + dt * noise).clamp(0.0, limit)
+            } else {
+                base
+            };
+            if (v - v_sumo).abs() > 1e-9 {
+                let t = Instant::now();
+                self.sumo.vehicle_set_previous_speed(vid, v)?;
+                self.stats.control_time += t.elapsed();
+                car.speed = v;
+            }
+            info.speed = v;
+        }
+        Ok(())
     }
 
     fn read_scene(&mut self) -> Result<()> {
@@ -688,10 +791,58 @@ impl SumoWorld {
             self.stats.control_time += t.elapsed();
             self.commanded = v;
         }
+        self.hold_cars_out_of_occupied_zones()?;
         spawn::births(self)?;
         self.sumo_step()?;
         self.scene.step += 1;
         self.evaluate_outcome()
+    }
+
+    /// The shared junction rules for the ego as the foe, imposed on SUMO's cars as a speed cap:
+    /// a car waits for the ego standing on the junction, and nobody enters a conflict zone
+    /// the ego occupies ([`crate::behavior::car_stop_for_ego`]). SUMO's own junction model
+    /// does the first for a standing ego (sumo-behaviour-notes §2) but (a) lets a car go once
+    /// the ego's centre line has passed their lanes' conflict point while the ego's box still
+    /// covers the car's lane (the ego's front 11.8–12.2 m into `:C_3_0`: the WE car then
+    /// drives into its rear corner, §4), and (b) judges a slowly moving ego by its predicted
+    /// clearing time, so that a car may come too close to stop with its decel (2 m/s²). While a
+    /// rule holds, the car's speed for the next step is capped at the mirror's IDM braking
+    /// towards its stop point ([`crate::behavior::stop_accel`], up to 9 m/s²); SUMO's own,
+    /// lower, safe speed still applies (speed mode 27: SUMO's checks except its decel limit).
+    /// The cap is lifted when no rule holds.
+    fn hold_cars_out_of_occupied_zones(&mut self) -> Result<()> {
+        let map = self.map.clone();
+        let ego_s = self.scene.ego.s;
+        let (p, dt) = (&self.params.car, self.params.dt);
+        let names: HashMap<EntityId, &String> =
+            self.cars.iter().map(|(vid, i)| (i.id, vid)).collect();
+        let mut held = std::collections::HashSet::new();
+        for car in &self.scene.cars {
+            let (Some((route, s)), Some(&vid)) = (car.route, names.get(&car.id)) else {
+                continue;
+            };
+            let Some(dist) =
+                crate::behavior::car_stop_for_ego(&map, &self.params, route, s, car.speed, ego_s)
+            else {
+                continue;
+            };
+            let a = crate::behavior::stop_accel(p, car.speed, dist);
+            let v = (car.speed + a * dt).max(0.0);
+            if !self.held.contains(vid) {
+                self.sumo.vehicle_set_speed_mode(vid, HELD_SPEED_MODE)?;
+            }
+            self.sumo.vehicle_set_speed(vid, v)?;
+            self.stats.held_car_steps += 1;
+            held.insert(vid.clone());
+        }
+        for vid in self.held.difference(&held) {
+            if self.cars.contains_key(vid) && !self.gone.contains(vid) {
+                self.sumo.vehicle_set_speed(vid, -1.0)?; // back to SUMO's own speed
+                self.sumo.vehicle_set_speed_mode(vid, DEFAULT_SPEED_MODE)?;
+            }
+        }
+        self.held = held;
+        Ok(())
     }
 }
 
@@ -722,7 +873,7 @@ impl World for SumoWorld {
         })?;
         self.stats.load_time += t.elapsed();
         self.stats.episodes += 1;
-        (self.car_decel, self.car_min_gap) = self.sumo.vtype_decel_min_gap("car")?;
+        (_, self.car_min_gap) = self.sumo.vtype_decel_min_gap("car")?;
         let map = self.map.clone();
         for &r in &map.car_routes {
             let route = &map.routes[r];
@@ -731,10 +882,12 @@ impl World for SumoWorld {
                 .route_add(&format!("{}__exit", route.id), &[exit_edge])?;
         }
         self.rng = rng(seed, Stream::World);
+        self.noise_rng = car_noise_rng(seed);
         self.last_collision = None;
         self.next_id = 1;
         self.cars.clear();
         self.gone.clear();
+        self.held.clear();
         self.commanded = -1.0;
         self.persons.clear();
         self.pending.clear();
@@ -749,7 +902,7 @@ impl World for SumoWorld {
         let ego = map.ego();
         let first_lane_pos = ego.stop_line_s - ego.lane_start[0];
         self.sumo
-            .vehicle_add("ego", &ego.id, "ego", first_lane_pos, 0.0)?;
+            .vehicle_add("ego", &ego.id, "ego", first_lane_pos, Some(0.0))?;
         spawn::initial_scene(self)?;
         self.sumo_step()?;
         self.sumo.vehicle_take_control("ego")?;

@@ -94,6 +94,14 @@ int st_vehicle_set_speed(const char* id, double v) {
     return guard([&] { libsumo::Vehicle::setSpeed(id, v); });
 }
 
+int st_vehicle_set_previous_speed(const char* id, double v) {
+    return guard([&] { libsumo::Vehicle::setPreviousSpeed(id, v); });
+}
+
+int st_vehicle_set_speed_mode(const char* id, int mode) {
+    return guard([&] { libsumo::Vehicle::setSpeedMode(id, mode); });
+}
+
 int st_vehicle_take_control(const char* id) {
     return guard([&] {
         libsumo::Vehicle::setSpeedMode(id, 0);
