@@ -263,12 +263,12 @@ fn pedestrians_stop_for_a_vehicle_standing_on_the_crossing_as_in_sumo() {
     // eastern half, so an eastbound pedestrian meets the ego after crossing the other lane.
     let east_far = ped_on(&m, "C_c1", 1.5, 1.0); // west kerb, eastbound
     let west_near = ped_on(&m, "C_c1", 1.5, -1.0); // east kerb, westbound (the ego's side)
-    // d = 2: registered (front past 1.52 - 0.25 m). Eastbound walks towards it and stops in
-    // front; the westbound one waits at the kerb.
-    let e = ped_speed(&m, ego_front(2.0), vec![], east_far);
-    assert_eq!(e, p.pedestrian.v_walk, "still far from the ego");
-    // Walked step by step, it stops short of the ego's box and stays there.
-    let mut walker = east_far;
+    // d = 2: registered (front past 1.52 - 0.25 m). Both wait at their kerb (SUMO 1.28 with
+    // this project's options: d 2.3-5 m, both directions), one already on the road walks
+    // towards it and stops in front.
+    assert_eq!(ped_speed(&m, ego_front(2.0), vec![], east_far), 0.0, "kerb");
+    // Walked step by step from the road, it stops short of the ego's box and stays there.
+    let mut walker = ped_on(&m, "C_c1", 2.6, 1.0);
     for _ in 0..100 {
         let v = ped_speed(&m, ego_front(2.0), vec![], walker);
         let mut on = walker.on.unwrap();
@@ -290,8 +290,9 @@ fn pedestrians_stop_for_a_vehicle_standing_on_the_crossing_as_in_sumo() {
         0.0,
         "waits at the kerb"
     );
-    // d = 0.8 and d = 0 (the stop line): not registered, both walk (SUMO: "free" or "HIT").
-    for d in [0.0, 0.8] {
+    // d = 0.8 and d = 0 (the stop line): not registered, both walk (SUMO: "free" or "HIT");
+    // d = 6, the rear 2 m onto the crossing: no longer (SUMO: the westbound one walks into it).
+    for d in [0.0, 0.8, 6.0] {
         assert_eq!(
             ped_speed(&m, ego_front(d), vec![], west_near),
             p.pedestrian.v_walk

@@ -487,9 +487,10 @@ fn crossing_entry(c: &crate::map::Crossing, dir: f64) -> f64 {
 /// speed whatever approaches. A vehicle counts only once it stands on the crossing with its
 /// front at least [`PED_VEHICLE_GAP`] short of where its route meets the crossing's centre line
 /// (and its rear not that far past it); it is then an obstacle across the whole crossing
-/// width, over its own extent along the crossing. A pedestrian walking towards it stops
-/// [`PED_VEHICLE_GAP`] before it, or at the kerb when that point is not on the road. Short of
-/// that threshold the pedestrian walks on, into the vehicle if it is in the way.
+/// width, over its own extent along the crossing. A pedestrian who has not stepped onto the road
+/// waits at the kerb (in both directions, as SUMO's); one on the road stops [`PED_VEHICLE_GAP`]
+/// before it. Short of that threshold, or once the vehicle's rear is that far past the centre
+/// line, the pedestrian walks on, into the vehicle if it is in the way.
 pub fn pedestrian_speed(
     map: &Map,
     params: &Params,
@@ -538,8 +539,8 @@ pub fn pedestrian_speed(
         return pp.v_walk;
     }
     let entry = crossing_entry(c, on.dir);
-    if prog < entry && stop < entry + half {
-        stop = stop.min(entry - half); // not room on the road: wait at the kerb
+    if prog < entry {
+        stop = stop.min(entry - half); // not on the road yet: wait at the kerb
     }
     ((stop - prog) / params.dt).clamp(0.0, pp.v_walk)
 }
