@@ -242,3 +242,101 @@ fn one_and_two_threads_give_identical_json() {
         assert!(rec.get(field).is_some(), "JSON field {field}");
     }
 }
+
+fn scene_with(map: &Map, ego_s: f64, cars: &[(&str, f64, f64)]) -> safeturn::scene::Scene {
+    use safeturn::scene::{Car, EgoState, Scene};
+    let (pos, heading) = map.ego().pose(ego_s);
+    Scene {
+        step: 0,
+        ego: EgoState {
+            s: ego_s,
+            speed: 0.0,
+            pos,
+            heading,
+        },
+        cars: cars
+            .iter()
+            .enumerate()
+            .map(|(i, &(route, s, v))| {
+                let r = map.route_by_id(route).unwrap();
+                let (pos, heading) = map.routes[r].pose(s);
+                Car {
+                    id: i as u32 + 1,
+                    pos,
+                    heading,
+                    speed: v,
+                    route: Some((r, s)),
+                }
+            })
+            .collect(),
+        pedestrians: vec![],
+        obstacles: vec![],
+    }
+}
+
+/// In the mirror as in SUMO (sumo-behaviour-notes §2): a priority car waits for an ego standing
+/// 0.5 m past its line, WE inside the junction, EW at its stop line, with the noise on; once the
+/// ego has gone both drive on, and nobody collides.
+#[test]
+fn mirror_cars_wait_for_an_ego_standing_on_the_junction() {
+    let map = Arc::new(Map::load_default().unwrap());
+    let params = Params::default();
+    let line = map.ego().stop_line_s;
+    for seed in 0..20 {
+        let mut w = MirrorWorld::new(map.clone(), params, Scenario::get("a").unwrap());
+        let sc = scene_with(&map, line - 1.5, &[("WE", 22.0, 6.0), ("EW", 22.0, 6.0)]);
+        w.reset_to(seed, sc).unwrap();
+        for _ in 0..150 {
+            assert_eq!(w.step(0.0).unwrap(), Outcome::Running);
+        }
+        for c in &w.scene().cars {
+            let (r, s) = c.route.unwrap();
+            let front = s + 2.0;
+            let id = &map.routes[r].id;
+            let (lo, hi) = if id == "WE" {
+                (45.5, 47.0)
+            } else {
+                (42.0, 43.0)
+            };
+            assert!(
+                c.speed < 0.2 && front > lo && front < hi,
+                "seed {seed}: {id} front {front} speed {}",
+                c.speed
+            );
+        }
+        let mut out = Outcome::Running;
+        while !out.is_terminal() {
+            let v = w.scene().ego.speed;
+            out = w.step(if v < 6.0 { 2.0 } else { 0.0 }).unwrap();
+        }
+        assert_eq!(out, Outcome::Goal, "seed {seed}");
+    }
+}
+
+/// The rule-based ego with perfect observation never stands on the junction (its front past
+/// the stop line, its rear not yet past the west crossing) in c and d.
+#[test]
+fn rule_based_never_stands_on_the_junction_with_perfect_observation() {
+    use safeturn::behavior::ego_on_junction;
+    let map = Arc::new(Map::load_default().unwrap());
+    let params = Params::default();
+    for name in ["c", "d"] {
+        let mut w = MirrorWorld::new(map.clone(), params, Scenario::get(name).unwrap());
+        for seed in 0..200 {
+            let mut sensor = Sensor::new(w.scenario().sensor).unwrap();
+            let mut updater = PreviousObservation::default();
+            let ctl = Controller {
+                sensor: &mut sensor,
+                updater: &mut updater,
+                policy: &mut RuleBased,
+            };
+            let mut stood = 0;
+            run_episode(&mut w, ctl, &params, seed, |v| {
+                let e = &v.truth.ego;
+                stood += usize::from(ego_on_junction(&map, e.s) && e.speed < 0.05);
+            })
+            .unwrap();
+            assert_eq!(stood, 0, "{name} seed {seed}");
+        }
+    }
+}

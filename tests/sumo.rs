@@ -526,3 +526,225 @@ fn a_single_run_writes_sumo_outputs() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--gui needs a display"));
 }
+
+/// The rule-based ego's acceleration on the SUMO world's ground truth.
+fn rule_based(w: &SumoWorld) -> f64 {
+    use safeturn::behavior::{Agent, SceneIndex, driver_accel};
+    let (map, p) = (w.map(), Params::default());
+    let idx = SceneIndex::new(map, w.scene());
+    driver_accel(map, &p, &p.ego, w.scene(), &idx, Agent::Ego)
+}
+
+#[test]
+fn ego_stopped_before_the_line_lets_a_sumo_car_pass_then_goes() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    let mut w = world(empty(), SumoOptions::default());
+    w.reset(11).unwrap();
+    let map = Map::load_default().unwrap();
+    let we = map.route_by_id("WE").unwrap();
+    let zone_end = map.routes[we]
+        .foes
+        .iter()
+        .find(|c| c.foe == map.ego_route)
+        .unwrap()
+        .start;
+    let s0 = w.scene().ego.s;
+    // A WE car 13 m before its stop line at 6 m/s: about 2.4 s from the ego's conflict zone.
+    assert!(w.add_car_on("WE", 30.0, 6.0).unwrap());
+    w.step(0.0).unwrap(); // the car appears after a step
+    let mut passed_at = None;
+    let mut moved_at = None;
+    while !w.outcome().is_terminal() {
+        let k = w.scene().step;
+        if passed_at.is_none()
+            && w.scene()
+                .cars
+                .iter()
+                .any(|c| c.route.is_some_and(|(_, s)| s > zone_end + 4.0))
+        {
+            passed_at = Some(k);
+        }
+        if moved_at.is_none() && w.scene().ego.s > s0 + 1e-6 {
+            moved_at = Some(k);
+        }
+        w.step(rule_based(&w).clamp(-4.0, 2.0)).unwrap();
+    }
+    assert_eq!(w.outcome(), Outcome::Goal, "{:?}", w.collision_report());
+    let (passed, moved) = (passed_at.unwrap(), moved_at.unwrap());
+    assert!(
+        moved > 5,
+        "the ego waited at its line (moved at step {moved})"
+    );
+    assert!(
+        passed <= moved + 5,
+        "the car went first (passed at step {passed}, ego moved at {moved})"
+    );
+    assert_eq!(w.stats().sumo_collisions, 0);
+}
+
+#[test]
+fn a_pedestrian_on_the_crossing_is_waited_for_and_nobody_is_hit() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    let mut w = world(empty(), SumoOptions::default());
+    w.reset(5).unwrap();
+    let map = Map::load_default().unwrap();
+    let c1 = map.crossing_by_id("C_c1").unwrap();
+    // From the east kerb over the ego's lane first, then the other one.
+    w.add_pedestrian(c1, -1.0).unwrap();
+    w.step(0.0).unwrap(); // the pedestrian appears after a step
+    let s0 = w.scene().ego.s;
+    let (mut seen_on_road, mut crossed) = (false, false);
+    while !w.outcome().is_terminal() {
+        for p in &w.scene().pedestrians {
+            let on_road = p.pos.x.abs() < 3.0;
+            seen_on_road |= on_road;
+            crossed |= p.pos.x < -3.0;
+            if on_road {
+                assert!(
+                    w.scene().ego.s < s0 + 1e-6,
+                    "the ego moved while the pedestrian was on the road (step {})",
+                    w.scene().step
+                );
+            }
+        }
+        w.step(rule_based(&w).clamp(-4.0, 2.0)).unwrap();
+    }
+    assert!(seen_on_road && crossed, "the pedestrian crossed");
+    assert_eq!(w.outcome(), Outcome::Goal, "{:?}", w.collision_report());
+    assert_eq!(w.stats().sumo_collisions, 0);
+}
+
+#[test]
+fn pedestrians_wait_at_the_kerb_for_an_ego_standing_on_the_crossing() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    let map = Map::load_default().unwrap();
+    let line = map.ego().stop_line_s;
+    let c1 = map.crossing_by_id("C_c1").unwrap();
+    // Ego front 3 m onto the south crossing (SUMO's pedestrians register it from about 1.3 m;
+    // from the east they still walk into its front corner up to about 2.1 m), standing.
+    for dir in [-1.0, 1.0] {
+        let mut w = world(empty(), SumoOptions::default());
+        w.reset(6).unwrap();
+        while w.scene().ego.s < line + 3.0 - 2.0 - 0.05 {
+            let v = w.scene().ego.speed;
+            w.step(if v < 1.0 { 2.0 } else { 0.0 }).unwrap();
+        }
+        while w.scene().ego.speed > 0.0 {
+            w.step(-4.0).unwrap();
+        }
+        w.add_pedestrian(c1, dir).unwrap();
+        for _ in 0..150 {
+            w.step(0.0).unwrap();
+            for p in &w.scene().pedestrians {
+                assert!(
+                    p.pos.x.abs() >= 2.5,
+                    "the pedestrian (dir {dir}) walked onto the road: {:?}",
+                    p.pos
+                );
+            }
+        }
+        assert_eq!(w.outcome(), Outcome::Running);
+        assert_eq!(w.stats().sumo_collisions, 0);
+        assert_eq!(w.scene().pedestrians.len(), 1, "it waits (dir {dir})");
+    }
+}
+
+#[test]
+fn a_sumo_car_waits_for_the_ego_on_the_junction_and_spares_its_rear_corner() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    let mut w = world(empty(), SumoOptions::default());
+    w.reset(9).unwrap();
+    let map = Map::load_default().unwrap();
+    let line = map.ego().stop_line_s;
+    let drive_to = |w: &mut SumoWorld, s: f64| {
+        while w.scene().ego.s < s - 0.1 {
+            let v = w.scene().ego.speed;
+            w.advance(if v < 1.0 { 2.0 } else { 0.0 }).unwrap();
+        }
+        while w.scene().ego.speed > 0.0 {
+            w.advance(-4.0).unwrap();
+        }
+    };
+    // Ego front 0.5 m past its line: on the junction for SUMO.
+    drive_to(&mut w, line - 2.0 + 0.5);
+    assert!(w.add_car_on("WE", 25.0, 6.0).unwrap());
+    for _ in 0..120 {
+        w.advance(0.0).unwrap();
+    }
+    let car = w.scene().cars[0];
+    let front = car.route.unwrap().1 + 2.0;
+    // SUMO's IDM car waits with its front at :C_5_0 3.88 m (46.88 on its route); the mirror's
+    // rule at 46.4.
+    assert!(car.speed < 0.1, "the car waits: {car:?}");
+    assert!(
+        (46.0..47.2).contains(&front),
+        "where SUMO's car waits: {front}"
+    );
+    // The ego moves on and stands with its front 12.0 m into :C_3_0, where SUMO alone would
+    // let the car drive into its rear corner.
+    drive_to(&mut w, line + 12.0 - 2.0);
+    for _ in 0..100 {
+        w.advance(0.0).unwrap();
+    }
+    eprintln!(
+        "ego {:?} cars {:?} {:?}",
+        w.scene().ego,
+        w.scene().cars,
+        w.outcome()
+    );
+    assert_eq!(w.stats().sumo_collisions, 0, "{:?}", w.collision_report());
+    assert!(w.stats().held_car_steps > 0);
+    // Then it leaves and the car follows on (past the episode's 400 steps: `advance`).
+    let goal = map.ego().window_exit_s;
+    while w.scene().ego.s < goal {
+        let v = w.scene().ego.speed;
+        w.advance(if v < 6.0 { 2.0 } else { 0.0 }).unwrap();
+    }
+    for _ in 0..60 {
+        w.advance(-4.0).unwrap(); // the ego stops beyond the window
+    }
+    assert_eq!(w.stats().sumo_collisions, 0, "{:?}", w.collision_report());
+    let gone = w.scene().cars.iter().all(|c| c.route.unwrap().1 > 50.0);
+    assert!(gone, "the car drove on: {:?}", w.scene().cars);
+}
+
+#[test]
+fn sumo_cars_carry_the_acceleration_noise() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    let mut w = world(empty(), SumoOptions::default());
+    w.reset(4).unwrap();
+    let p = Params::default();
+    assert!(w.add_car_on("WE", 20.0, 4.0).unwrap());
+    let mut v = vec![];
+    for _ in 0..40 {
+        w.step(-4.0).unwrap();
+        if let Some(c) = w.scene().cars.first() {
+            v.push(c.speed);
+        }
+    }
+    assert_eq!(v[0], 4.0, "inserted at its drawn speed");
+    // Residuals of the accelerations against IDM's free-road term: the N(0, 2²) noise.
+    let r: Vec<f64> = v
+        .windows(2)
+        .map(|x| (x[1] - x[0]) / p.dt - safeturn::behavior::idm_free(&p.car, x[0], 6.0))
+        .collect();
+    let n = r.len() as f64;
+    let mean = r.iter().sum::<f64>() / n;
+    let sd = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    assert!((1.3..2.8).contains(&sd), "noise s.d. {sd} over {n} steps");
+}

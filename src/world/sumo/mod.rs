@@ -172,7 +172,8 @@ pub struct SumoWorld {
     held: std::collections::HashSet<String>,
     /// The ego speed last sent to SUMO (a speed command holds until changed).
     commanded: f64,
-    persons: HashMap<String, EntityId>,
+    /// Each person's id, crossing and walking direction (+1 along the map's crossing path).
+    persons: HashMap<String, (EntityId, usize, f64)>,
     /// Cars added since the last step (checked for refused insertions).
     pending: Vec<String>,
     /// Their centres, for the room rule until SUMO reports them.
@@ -519,7 +520,7 @@ impl SumoWorld {
         };
         self.stats.spawn_time += t.elapsed();
         res?;
-        self.persons.insert(pid, id);
+        self.persons.insert(pid, (id, k, dir));
         Ok(())
     }
 
@@ -657,18 +658,20 @@ impl SumoWorld {
         let ped_len = map.vtypes.ped.length;
         let mut peds = Vec::with_capacity(st.persons.len());
         for (pid, p) in &st.persons {
-            let Some(&id) = self.persons.get(pid) else {
+            let Some(&(id, k, dir)) = self.persons.get(pid) else {
                 continue;
             };
             let (pos, heading) = sumo_to_scene(p.x, p.y, p.angle_deg, ped_len);
-            let on = map
-                .match_crossing(pos, heading)
-                .map(|m| crate::scene::OnCrossing {
-                    crossing: m.crossing,
-                    s: m.s,
-                    t: m.t,
-                    dir: m.dir,
-                });
+            // Its own crossing and direction, known from its walk: on the sidewalk and the
+            // walking area SUMO's pedestrian walks along the kerb, which a match by heading
+            // would take for the other direction, or for no crossing.
+            let f = map.crossings[k].path.project(pos);
+            let on = Some(crate::scene::OnCrossing {
+                crossing: k,
+                s: f.s,
+                t: f.t,
+                dir,
+            });
             peds.push(Pedestrian {
                 id,
                 pos,
@@ -776,8 +779,18 @@ impl SumoWorld {
             to.junction_pos + to.away,
             self.params.pedestrian.v_walk,
         )?;
-        self.persons.insert(pid, id);
+        self.persons.insert(pid, (id, k, dir));
         Ok(id)
+    }
+
+    /// Adds a car of the map's route `route` with its centre at `s`, drawn speed `v` (it appears
+    /// after the next step). For scripted tests; false if SUMO cannot insert it there.
+    pub fn add_car_on(&mut self, route: &str, s: f64, v: f64) -> Result<bool> {
+        let r = self
+            .map
+            .route_by_id(route)
+            .ok_or_else(|| Error::InvalidArgument(format!("no route {route}")))?;
+        self.add_car(r, s, v)
     }
 
     /// One step with the given ego acceleration, also past the end of the episode (the outcome
