@@ -366,6 +366,9 @@ enum Command {
         /// Episodes per sampled state for --validate.
         #[arg(long, default_value_t = 20)]
         validate_episodes: u32,
+        /// With --validate: write the reliability plot to FILE.svg and FILE.png.
+        #[arg(long, requires = "validate")]
+        validate_plot: Option<PathBuf>,
         #[command(flatten)]
         map: MapArgs,
         #[command(flatten)]
@@ -959,6 +962,7 @@ fn run(cli: Cli) -> Result<()> {
             storm,
             validate,
             validate_episodes,
+            validate_plot,
             map,
             table,
         } => {
@@ -970,7 +974,14 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(n) = validate {
                 let map = Arc::new(map);
                 let (t, _) = PsTable::load_or_build(&table.tables, &map, &params, &checker, true)?;
-                return run_validation(&map, &params, &t, n, validate_episodes);
+                return run_validation(
+                    &map,
+                    &params,
+                    &t,
+                    n,
+                    validate_episodes,
+                    validate_plot.as_deref(),
+                );
             }
             let path = PsTable::cache_path(&table.tables, &map, &params, &checker)?;
             if path.exists() && !force {
@@ -1783,6 +1794,7 @@ fn run_validation(
     table: &PsTable,
     n: usize,
     episodes: u32,
+    plot: Option<&std::path::Path>,
 ) -> Result<()> {
     use safeturn::checker::validate::{calibration, validate};
     let t0 = Instant::now();
@@ -1793,14 +1805,33 @@ fn run_validation(
         t0.elapsed().as_secs_f64()
     );
     println!(
-        "{:>15} {:>7} {:>12} {:>18} {:>12}",
-        "predicted P_S", "states", "mean P_S", "success ± se", "collisions"
+        "{:>15} {:>7} {:>12} {:>18} {:>12} {:>10} {:>11}",
+        "predicted P_S",
+        "states",
+        "mean P_S",
+        "success ± se",
+        "collisions",
+        "timeouts",
+        "calibrated"
     );
-    for r in rows {
+    for r in &rows {
         println!(
-            "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4} {:>12.4}",
-            r.lo, r.hi, r.states, r.predicted_mean, r.empirical, r.empirical_se, r.collision_rate
+            "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4} {:>12.4} {:>10.4} {:>11}",
+            r.lo,
+            r.hi,
+            r.states,
+            r.predicted_mean,
+            r.empirical,
+            r.empirical_se,
+            r.collision_rate,
+            r.timeout_rate,
+            if r.calibrated() { "yes" } else { "NO" }
         );
+    }
+    if let Some(stem) = plot {
+        for f in safeturn::checker::validate::reliability_plot(&rows, stem)? {
+            println!("plot: {}", f.display());
+        }
     }
     Ok(())
 }

@@ -60,6 +60,15 @@ pub struct CalibrationRow {
     pub empirical_se: f64,
     /// Fraction of the episodes that ended in a collision.
     pub collision_rate: f64,
+    /// Fraction that reached neither goal nor collision within the horizon (failures too).
+    pub timeout_rate: f64,
+}
+
+impl CalibrationRow {
+    /// Whether the observed success is at least the predicted P_S minus two standard errors.
+    pub fn calibrated(&self) -> bool {
+        self.states == 0 || self.empirical >= self.predicted_mean - 2.0 * self.empirical_se
+    }
 }
 
 /// Runs `episodes` mirror episodes from each of `n_states` random non-terminal grid states.
@@ -97,15 +106,24 @@ pub fn validate(
             let predicted = ps.iter().fold(0.0f64, |m, &x| m.max(x));
             let mut world = MirrorWorld::new(map.clone(), world_params, scenario.clone());
             let (mut successes, mut collisions) = (0, 0);
+            // The model's semantics: each action held for one model step.
+            let hold = (checker.dt / params.dt).round().max(1.0) as u32;
             for k in 0..episodes {
                 world.reset_to(
                     splitmix64(seed ^ (st as u64) << 8 ^ u64::from(k)),
                     scene.clone(),
                 )?;
+                let mut held = 0;
+                let mut a = 0;
                 while !world.outcome().is_terminal() {
-                    let s = world.scene();
-                    let ps = table.ps_pair(map, s, s.cars.first(), s.pedestrians.first());
-                    world.step(params.ego_actions[safest_action(&ps)])?;
+                    if held == 0 {
+                        let s = world.scene();
+                        let ps = table.ps_pair(map, s, s.cars.first(), s.pedestrians.first());
+                        a = safest_action(&ps);
+                        held = hold;
+                    }
+                    held -= 1;
+                    world.step(params.ego_actions[a])?;
                 }
                 successes += u32::from(world.outcome() == Outcome::Goal);
                 collisions += u32::from(world.outcome() == Outcome::Collision);
@@ -158,7 +176,101 @@ pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
                 } else {
                     0.0
                 },
+                timeout_rate: if eps > 0 {
+                    f64::from(eps - succ - coll) / f64::from(eps)
+                } else {
+                    0.0
+                },
             }
         })
         .collect()
+}
+
+/// The reliability plot: observed success (± 2 se) against predicted P_S per bin, with the
+/// collision and timeout shares, as SVG and PNG beside `stem`.
+pub fn reliability_plot(
+    rows: &[CalibrationRow],
+    stem: &std::path::Path,
+) -> Result<Vec<std::path::PathBuf>> {
+    use crate::fidelity::plot::{both, perr, register};
+    use plotters::coord::Shift;
+    use plotters::prelude::*;
+    fn draw<DB: DrawingBackend>(
+        root: &DrawingArea<DB, Shift>,
+        rows: &[CalibrationRow],
+    ) -> Result<()> {
+        root.fill(&WHITE).map_err(perr)?;
+        let lo = rows
+            .iter()
+            .filter(|r| r.states > 0)
+            .map(|r| r.predicted_mean.min(r.empirical - 2.0 * r.empirical_se))
+            .fold(1.0f64, f64::min)
+            .clamp(0.0, 0.95);
+        let lo = (lo * 20.0).floor() / 20.0;
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                "P_S calibration: safest policy in the mirror",
+                ("sans-serif", 22),
+            )
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(55)
+            .build_cartesian_2d(lo..1.0f64, 0.0..1.0f64)
+            .map_err(perr)?;
+        chart
+            .configure_mesh()
+            .x_desc("predicted P_S (bin mean)")
+            .y_desc("observed share of episodes")
+            .draw()
+            .map_err(perr)?;
+        chart
+            .draw_series(LineSeries::new([(lo, lo), (1.0, 1.0)], BLACK.mix(0.4)))
+            .map_err(perr)?
+            .label("perfect calibration")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.mix(0.4)));
+        let used: Vec<&CalibrationRow> = rows.iter().filter(|r| r.states > 0).collect();
+        let blue = RGBColor(31, 119, 180);
+        chart
+            .draw_series(used.iter().map(|r| {
+                ErrorBar::new_vertical(
+                    r.predicted_mean,
+                    (r.empirical - 2.0 * r.empirical_se).max(0.0),
+                    r.empirical,
+                    (r.empirical + 2.0 * r.empirical_se).min(1.0),
+                    blue.filled(),
+                    8,
+                )
+            }))
+            .map_err(perr)?
+            .label("goal reached (± 2 se)")
+            .legend(move |(x, y)| Circle::new((x + 10, y), 4, blue.filled()));
+        let red = RGBColor(214, 39, 40);
+        chart
+            .draw_series(
+                used.iter().map(|r| {
+                    Cross::new((r.predicted_mean, r.collision_rate), 6, red.stroke_width(2))
+                }),
+            )
+            .map_err(perr)?
+            .label("collision")
+            .legend(move |(x, y)| Cross::new((x + 10, y), 5, red.stroke_width(2)));
+        let orange = RGBColor(255, 127, 14);
+        chart
+            .draw_series(used.iter().map(|r| {
+                TriangleMarker::new((r.predicted_mean, r.timeout_rate), 6, orange.filled())
+            }))
+            .map_err(perr)?
+            .label("timeout (no goal in 300 s)")
+            .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, orange.filled()));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK.mix(0.3))
+            .draw()
+            .map_err(perr)?;
+        Ok(())
+    }
+    register();
+    Ok(both!(stem.to_path_buf(), (720, 520), draw, rows))
 }

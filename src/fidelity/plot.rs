@@ -21,14 +21,14 @@ const SUMO_LIGHT: RGBColor = RGBColor(245, 150, 60);
 
 static FONT_ONCE: Once = Once::new();
 
-fn register() {
+pub(crate) fn register() {
     FONT_ONCE.call_once(|| {
         // The font is compiled in; a failure here would be a corrupt asset.
         let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
     });
 }
 
-fn perr(e: impl std::fmt::Display) -> Error {
+pub(crate) fn perr(e: impl std::fmt::Display) -> Error {
     Error::Other(format!("plot: {e}"))
 }
 
@@ -50,6 +50,7 @@ macro_rules! both {
         vec![svg, png]
     }};
 }
+pub(crate) use both;
 
 /// Writes every plot of one scenario into `dir`; returns the files.
 pub fn scenario_plots(sc: &ScenarioReport, dir: &Path) -> Result<Vec<PathBuf>> {

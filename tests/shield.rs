@@ -1,0 +1,63 @@
+//! The shield on a hand-made MDP where a per-decision threshold erodes (shield-notes §1): in
+//! each state s_i of a chain, "wait" ends the episode safely (P_S = 1), "go" collides with
+//! probability ε and otherwise moves to s_{i+1}; s_n's "go" reaches the goal. An agent that
+//! always prefers "go" passes the threshold λ = 0.99 at every decision (1 − ε > λ) and collides
+//! with probability 1 − (1 − ε)^n; the budget shield bounds it by 1 − λ for any agent.
+
+use safeturn::checker::shield::{Shield, ShieldKind};
+
+const WAIT: usize = 0;
+const GO: usize = 3;
+
+/// Exact probability that a "go"-preferring agent collides on the chain of `n` decisions
+/// under the given shield.
+fn collision_probability(kind: ShieldKind, n: usize, eps: f64) -> f64 {
+    let mut shield = Shield::new(kind, 0.99);
+    shield.reset();
+    // P_S of the four actions: the two braking ones wait, "hold" and "go" both go on.
+    let ps = [1.0, 1.0, 1.0 - eps, 1.0 - eps];
+    let (mut alive, mut collided) = (1.0, 0.0);
+    for _ in 0..n {
+        let allowed = shield.allowed(&ps);
+        let a = if allowed[GO] { GO } else { WAIT };
+        shield.commit(&ps, a);
+        if a == WAIT {
+            return collided; // safe for good
+        }
+        collided += alive * eps;
+        alive *= 1.0 - eps;
+    }
+    collided
+}
+
+#[test]
+fn a_per_decision_threshold_erodes_and_the_budget_does_not() {
+    let (n, eps) = (30, 0.008);
+    let threshold = collision_probability(ShieldKind::Threshold, n, eps);
+    let budget = collision_probability(ShieldKind::Budget, n, eps);
+    let erosion = 1.0 - (1.0f64 - eps).powi(n as i32);
+    assert!(
+        (threshold - erosion).abs() < 1e-12,
+        "{threshold} vs {erosion}"
+    );
+    assert!(
+        threshold > 0.2,
+        "the threshold lets the agent collide in {threshold:.3}"
+    );
+    assert!(
+        budget <= 0.01 + 1e-12,
+        "the budget bounds the risk by 1 − λ: {budget}"
+    );
+    assert!(budget > 0.0, "the budget is used, not refused: {budget}");
+}
+
+#[test]
+fn the_budget_holds_for_every_risk_per_decision() {
+    for k in 1..=40 {
+        let eps = f64::from(k) * 0.00025;
+        for n in [1, 5, 30, 200] {
+            let p = collision_probability(ShieldKind::Budget, n, eps);
+            assert!(p <= 0.01 + 1e-12, "n {n} ε {eps}: {p}");
+        }
+    }
+}
