@@ -1,7 +1,10 @@
 //! Behaviour models of the paper, as pure functions of a scene: IDM car following, the
 //! time-to-collision intersection rule with priorities, yielding at crosswalks, and the
-//! pedestrians' time-to-collision crossing rule. The mirror's cars and pedestrians, the
-//! rule-based ego and the model checker's transition model all evaluate these functions.
+//! pedestrians at the zebra crossings. The mirror's cars and pedestrians, the rule-based ego
+//! and the model checker's transition model all evaluate these functions; where the paper is
+//! silent they follow SUMO's drivers and pedestrians on this network (waiting for a vehicle
+//! on the junction, zebra pedestrians), so that both worlds behave alike (docs/fidelity.md,
+//! "Behaviour alignment").
 //!
 //! A vehicle knows its own route. Another car's route is used only when the scene carries it
 //! (ground truth); otherwise the rules take the worst case over the routes compatible with its

@@ -1,8 +1,10 @@
 //! The SUMO world: the same [`World`] interface as the mirror, backed by Eclipse SUMO through
-//! libsumo (embedded Python, [`bridge`]). SUMO moves the background cars with its own models and
+//! libsumo (embedded Python, [`bridge`]). SUMO moves the background cars with its IDM and
 //! walks the pedestrians over its crossings; this module inserts the ego and the scenario's
-//! demand with the episode's seeded random stream, drives the ego's speed every 0.1 s and reads
-//! every vehicle and person back into a [`Scene`] in the map's coordinates.
+//! demand with the episode's seeded random stream, adds what SUMO's models lack of the shared
+//! behaviour (the cars' acceleration noise, the junction rules with the ego as the foe),
+//! drives the ego's speed every 0.1 s and reads every vehicle and person back into a [`Scene`]
+//! in the map's coordinates.
 //!
 //! Conversions (shared/reference/sumo-notes.md §3): SUMO positions are front-bumper centres and
 //! angles navigational degrees (0 = north, clockwise); the scene holds box centres and headings
