@@ -1,6 +1,7 @@
-//! The masked policies' short memory: road users seen within the last model step that the
-//! belief no longer holds (a missed detection, 10 % per step in the noisy scenarios), advanced
-//! at their last observed speed. A decision is held for one model step, so one missed
+//! The masked policies' short memory: road users detected within the last model step of which
+//! the belief keeps no track (the previous-observation belief forgets a road user at its first
+//! missed detection, 10 % per step in the noisy scenarios), advanced at their last observed
+//! speed. A decision is held for one model step, so one missed
 //! detection at the decision step must not make a car that is there vanish from the shield's
 //! view. Adding road users never raises the decomposed P_S, so the recall is conservative.
 
@@ -39,11 +40,14 @@ impl Recall {
         for e in self.pedestrians.iter_mut() {
             e.1 += 1;
         }
+        // A road user the belief still tracks (at any presence) is the belief's to weigh.
         let horizon = self.horizon;
+        let cars = belief.car_tracks();
+        let peds = belief.pedestrian_tracks();
         self.cars
-            .retain(|(c, age)| *age <= horizon && !scene.cars.iter().any(|s| s.id == c.id));
+            .retain(|(c, age)| *age <= horizon && !cars.iter().any(|t| t.id == c.id));
         self.pedestrians
-            .retain(|(p, age)| *age <= horizon && !scene.pedestrians.iter().any(|s| s.id == p.id));
+            .retain(|(p, age)| *age <= horizon && !peds.iter().any(|t| t.id == p.id));
         let recalled_cars: Vec<Car> = self
             .cars
             .iter()
@@ -54,9 +58,18 @@ impl Recall {
             .iter()
             .map(|&(p, age)| advance_pedestrian(map, p, dt * f64::from(age)))
             .collect();
-        self.cars.extend(scene.cars.iter().map(|&c| (c, 0)));
-        self.pedestrians
-            .extend(scene.pedestrians.iter().map(|&p| (p, 0)));
+        // Remember what was detected at this step.
+        let seen = |id| cars.iter().any(|t| t.id == id && t.observed);
+        self.cars
+            .extend(scene.cars.iter().filter(|c| seen(c.id)).map(|&c| (c, 0)));
+        let seen = |id| peds.iter().any(|t| t.id == id && t.observed);
+        self.pedestrians.extend(
+            scene
+                .pedestrians
+                .iter()
+                .filter(|p| seen(p.id))
+                .map(|&p| (p, 0)),
+        );
         if recalled_cars.is_empty() && recalled_peds.is_empty() {
             return None;
         }
