@@ -383,7 +383,9 @@ fn updaters_are_deterministic_given_their_inputs() {
 #[test]
 fn occluded_entity_keeps_its_presence_for_a_while() {
     let m = map();
-    let eps = held_out(60, 4242);
+    // Cars now wait for an ego on the junction, so they rarely pass behind a building while
+    // the ego drives on: 60 episodes held fewer than 3 such events, 240 hold enough.
+    let eps = held_out(240, 4242);
     // (episode, step at which the car becomes occluded), the car detected on the 5 steps
     // before and occluded for at least 10 steps after.
     let mut cases = Vec::new();

@@ -61,3 +61,75 @@ fn the_budget_holds_for_every_risk_per_decision() {
         }
     }
 }
+
+/// The statistical shield test: the masked policies (the committed safe-RL network, the
+/// paper-resolution table, the budget shield, decisions held 0.5 s) in the mirror, 2,000
+/// episodes of each scenario at a fixed seed that was not used in development, with the
+/// previous-observation belief. a–d: no collision. e (several cars and pedestrians at once,
+/// where the decomposition's min over pairs is not a bound on the joint risk) is not yet
+/// collision-free: it is held to its measured rate as a regression bound.
+#[test]
+fn masked_policies_do_not_collide_in_the_mirror() {
+    use std::sync::Arc;
+
+    use safeturn::belief::UpdaterKind;
+    use safeturn::checker::{CheckerParams, PsTable};
+    use safeturn::eval::evaluate;
+    use safeturn::map::Map;
+    use safeturn::params::Params;
+    use safeturn::policy::{PolicyContext, PolicyKind};
+    use safeturn::rl::model::QNet;
+    use safeturn::scenario::Scenario;
+
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let map = Arc::new(Map::load_default().unwrap());
+    let params = Params::default();
+    // The same cache as the command line: built once (about 2 minutes on 2 cores).
+    let (table, _) = PsTable::load_or_build(
+        &root.join("cache"),
+        &map,
+        &params,
+        &CheckerParams::default(),
+        false,
+    )
+    .unwrap();
+    let net = QNet::load(&root.join("models/safe-rl.json"), &params.ego_actions).unwrap();
+    let ctx = PolicyContext {
+        table: Some(Arc::new(table)),
+        safe_rl: Some(Arc::new(net)),
+        ..Default::default()
+    };
+    let bar = indicatif::ProgressBar::hidden();
+    for name in ["a", "b", "c", "d", "e"] {
+        let sc = Scenario::get(name).unwrap();
+        for policy in [PolicyKind::SafeRuleBased, PolicyKind::SafeRl] {
+            let (_, r) = evaluate(
+                &map,
+                &params,
+                &sc,
+                policy,
+                &ctx,
+                UpdaterKind::Previous,
+                2000,
+                20_261_215,
+                &bar,
+            )
+            .unwrap();
+            let bound = if name == "e" { 0.04 } else { 0.0 };
+            assert!(
+                r.collision_rate <= bound,
+                "{name} {}: {:.2} % collisions",
+                policy.name(),
+                100.0 * r.collision_rate
+            );
+            if name != "e" {
+                assert!(
+                    r.goal_rate >= 0.97,
+                    "{name} {}: goal {:.3}",
+                    policy.name(),
+                    r.goal_rate
+                );
+            }
+        }
+    }
+}
