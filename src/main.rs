@@ -435,6 +435,10 @@ enum Command {
         files: Vec<PathBuf>,
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Also compare the mirror's and SUMO's records of the same cells (steps within 10 %,
+        /// collision and timeout rates within each other's 95 % intervals).
+        #[arg(long)]
+        compare_worlds: bool,
     },
     /// Print what the map derived from the network: routes, priorities, conflicts, crossings.
     Map {
@@ -1076,7 +1080,11 @@ fn run(cli: Cli) -> Result<()> {
             println!("wrote {}", out.display());
             Ok(())
         }
-        Command::Table { files, out } => {
+        Command::Table {
+            files,
+            out,
+            compare_worlds,
+        } => {
             let mut records: Vec<EvalRecord> = Vec::new();
             for f in &files {
                 let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
@@ -1089,6 +1097,12 @@ fn run(cli: Cli) -> Result<()> {
                 records.extend(recs);
             }
             print!("{}", eval::format_table(&records));
+            if compare_worlds {
+                print!("\n{}", eval::format_world_comparison(&records));
+            }
+            if compare_worlds {
+                print!("\n{}", eval::format_world_comparison(&records));
+            }
             if let Some(p) = &out {
                 eval::write_json_atomic(p, &records)?;
                 println!("wrote {}", p.display());

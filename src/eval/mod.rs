@@ -264,6 +264,74 @@ fn write_atomic(
 }
 
 /// The terminal table of evaluation records.
+/// Mirror against SUMO for every (scenario, policy, updater) evaluated in both worlds: steps
+/// to the goal (agree within 10 %), collision and timeout rates (agree when their 95 %
+/// intervals overlap: ±1.96 se, and [0, Clopper–Pearson bound] for a zero collision rate).
+pub fn format_world_comparison(records: &[EvalRecord]) -> String {
+    let interval = |p: f64, se: f64, n: u64, ub: Option<f64>| -> (f64, f64) {
+        if p == 0.0 {
+            (0.0, ub.unwrap_or_else(|| 1.0 - 0.05f64.powf(1.0 / n.max(1) as f64)))
+        } else {
+            ((p - 1.96 * se).max(0.0), (p + 1.96 * se).min(1.0))
+        }
+    };
+    let overlap = |a: (f64, f64), b: (f64, f64)| a.0 <= b.1 && b.0 <= a.1;
+    let yes = |b: bool| if b { "yes" } else { "NO" };
+    let mut out = format!(
+        "{:<4} {:<15} {:<9} {:>15} {:>15} {:>7} {:>4} {:>21} {:>4} {:>19} {:>4}\n",
+        "scn",
+        "policy",
+        "updater",
+        "steps mirror",
+        "steps sumo",
+        "diff %",
+        "ok",
+        "collision % m / s",
+        "ok",
+        "timeout % m / s",
+        "ok"
+    );
+    for m in records.iter().filter(|r| r.world == "mirror") {
+        let Some(s) = records.iter().find(|r| {
+            r.world == "sumo"
+                && r.scenario == m.scenario
+                && r.policy == m.policy
+                && r.updater == m.updater
+        }) else {
+            continue;
+        };
+        let diff = s.steps_mean / m.steps_mean - 1.0;
+        let coll = overlap(
+            interval(m.collision_rate, m.collision_se, m.episodes, Some(m.collision_upper95)),
+            interval(s.collision_rate, s.collision_se, s.episodes, Some(s.collision_upper95)),
+        );
+        let se = |r: &EvalRecord| (r.timeout_rate * (1.0 - r.timeout_rate) / r.episodes.max(1) as f64).sqrt();
+        let tout = overlap(
+            interval(m.timeout_rate, se(m), m.episodes, None),
+            interval(s.timeout_rate, se(s), s.episodes, None),
+        );
+        out.push_str(&format!(
+            "{:<4} {:<15} {:<9} {:>8.1} ± {:<4.1} {:>8.1} ± {:<4.1} {:>+7.1} {:>4} {:>10.3} / {:<8.3} {:>4} {:>9.2} / {:<7.2} {:>4}\n",
+            m.scenario,
+            m.policy,
+            m.updater,
+            m.steps_mean,
+            m.steps_se,
+            s.steps_mean,
+            s.steps_se,
+            100.0 * diff,
+            yes(diff.abs() <= 0.10),
+            100.0 * m.collision_rate,
+            100.0 * s.collision_rate,
+            yes(coll),
+            100.0 * m.timeout_rate,
+            100.0 * s.timeout_rate,
+            yes(tout),
+        ));
+    }
+    out
+}
+
 pub fn format_table(records: &[EvalRecord]) -> String {
     let mut out = String::new();
     out.push_str(&format!(
