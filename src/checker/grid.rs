@@ -30,6 +30,9 @@ fn snap(t: f64) -> f64 {
     }
 }
 
+/// The ego node just past its start, its front this far onto the junction (m).
+const ON_JUNCTION_NODE: f64 = 0.25;
+
 /// Anchors closer than this to another node are merged into it (m).
 const ANCHOR_MERGE: f64 = 0.2;
 
@@ -230,7 +233,9 @@ impl Grid {
             .map(|c| c.s + c.half_extent + half)
             .fold(ego.junction_exit_s, f64::max);
         let ego_s = if res.stop_nodes {
-            let mut anchors = vec![junction_end];
+            // Just past the start: the ego's front on the junction, where priority cars wait
+            // for it (behaviour::front_on_junction).
+            let mut anchors = vec![junction_end, start + ON_JUNCTION_NODE];
             for c in &ego.foes {
                 anchors.extend([c.start, c.end]);
             }
