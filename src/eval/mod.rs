@@ -270,7 +270,10 @@ fn write_atomic(
 pub fn format_world_comparison(records: &[EvalRecord]) -> String {
     let interval = |p: f64, se: f64, n: u64, ub: Option<f64>| -> (f64, f64) {
         if p == 0.0 {
-            (0.0, ub.unwrap_or_else(|| 1.0 - 0.05f64.powf(1.0 / n.max(1) as f64)))
+            (
+                0.0,
+                ub.unwrap_or_else(|| 1.0 - 0.05f64.powf(1.0 / n.max(1) as f64)),
+            )
         } else {
             ((p - 1.96 * se).max(0.0), (p + 1.96 * se).min(1.0))
         }
@@ -302,10 +305,22 @@ pub fn format_world_comparison(records: &[EvalRecord]) -> String {
         };
         let diff = s.steps_mean / m.steps_mean - 1.0;
         let coll = overlap(
-            interval(m.collision_rate, m.collision_se, m.episodes, Some(m.collision_upper95)),
-            interval(s.collision_rate, s.collision_se, s.episodes, Some(s.collision_upper95)),
+            interval(
+                m.collision_rate,
+                m.collision_se,
+                m.episodes,
+                Some(m.collision_upper95),
+            ),
+            interval(
+                s.collision_rate,
+                s.collision_se,
+                s.episodes,
+                Some(s.collision_upper95),
+            ),
         );
-        let se = |r: &EvalRecord| (r.timeout_rate * (1.0 - r.timeout_rate) / r.episodes.max(1) as f64).sqrt();
+        let se = |r: &EvalRecord| {
+            (r.timeout_rate * (1.0 - r.timeout_rate) / r.episodes.max(1) as f64).sqrt()
+        };
         let tout = overlap(
             interval(m.timeout_rate, se(m), m.episodes, None),
             interval(s.timeout_rate, se(s), s.episodes, None),
@@ -335,7 +350,7 @@ pub fn format_world_comparison(records: &[EvalRecord]) -> String {
 pub fn format_table(records: &[EvalRecord]) -> String {
     let mut out = String::new();
     out.push_str(&format!(
-        "{:<4} {:<15} {:<9} {:<7} {:>8} {:>16} {:>8} {:>18} {:>10} {:>9} {:>8}\n",
+        "{:<4} {:<15} {:<9} {:<7} {:>8} {:>16} {:>8} {:>18} {:>10} {:>9} {:>8} {:>11}\n",
         "scn",
         "policy",
         "updater",
@@ -346,11 +361,12 @@ pub fn format_table(records: &[EvalRecord]) -> String {
         "collision % ± se",
         "ub95 %",
         "timeout %",
-        "wall s"
+        "wall s",
+        "steps (all)"
     ));
     for r in records {
         out.push_str(&format!(
-            "{:<4} {:<15} {:<9} {:<7} {:>8} {:>9.1} ± {:<4.1} {:>8.2} {:>10.3} ± {:<5.3} {:>10.3} {:>9.2} {:>8.1}\n",
+            "{:<4} {:<15} {:<9} {:<7} {:>8} {:>9.1} ± {:<4.1} {:>8.2} {:>10.3} ± {:<5.3} {:>10.3} {:>9.2} {:>8.1} {:>11.1}\n",
             r.scenario,
             r.policy,
             r.updater,
@@ -363,7 +379,8 @@ pub fn format_table(records: &[EvalRecord]) -> String {
             100.0 * r.collision_se,
             100.0 * r.collision_upper95,
             100.0 * r.timeout_rate,
-            r.wall_s
+            r.wall_s,
+            r.steps_all_mean,
         ));
     }
     out
