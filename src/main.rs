@@ -1100,9 +1100,6 @@ fn run(cli: Cli) -> Result<()> {
             if compare_worlds {
                 print!("\n{}", eval::format_world_comparison(&records));
             }
-            if compare_worlds {
-                print!("\n{}", eval::format_world_comparison(&records));
-            }
             if let Some(p) = &out {
                 eval::write_json_atomic(p, &records)?;
                 println!("wrote {}", p.display());
