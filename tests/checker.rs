@@ -393,7 +393,20 @@ fn decomposition_never_rises_when_entities_are_added() {
 
 #[test]
 fn p_s_makes_sense_on_clear_cases() {
-    let (map, t) = coarse_table();
+    // The paper's table (the project cache, shared with tests/shield.rs and the command line):
+    // the coarse grid puts 2.4 % risk on entering an empty junction, as zebra pedestrians may
+    // step out in front of the ego and its 4 m cells blur where it can stop.
+    let map = Map::load_default().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let (paper, _) = PsTable::load_or_build(
+        &root.join("cache"),
+        &map,
+        &Params::default(),
+        &CheckerParams::default(),
+        false,
+    )
+    .unwrap();
+    let t = &paper;
     let start = ego(&map, map.ego().stop_line_s - 2.0, 0.0);
     let empty = Scene {
         step: 0,

@@ -5,8 +5,8 @@
 //! The tolerances are what the two worlds must agree on once their behaviours are aligned
 //! (IDM cars with the mirror's parameters, pedestrians at 1.0 m/s, the same junction rules).
 //! Assertions that today's main already meets run by default; those waiting for the
-//! behaviour alignment (branch `behave`) are `#[ignore]`d with the pending alignment named,
-//! so `cargo test --test fidelity -- --ignored` shows where the worlds still differ.
+//! behaviour alignment that still fail are `#[ignore]`d with the difference named, so
+//! `cargo test --test fidelity -- --ignored` shows where the worlds still differ.
 
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -188,7 +188,7 @@ fn ego_waits_alike_for_a_car_from_the_west() {
 }
 
 #[test]
-#[ignore = "pending behaviour alignment (branch behave): SUMO cars drive Krauss towards 10 m/s, the mirror's IDM towards 6 m/s"]
+#[ignore = "one bin still differs after the alignment: c, WS car 9 m before the line, 4.82 vs 5.38 m/s over 23 cars"]
 fn free_road_car_speed_agrees() {
     let Some(r) = report() else { return };
     let mut bad = Vec::new();
@@ -222,7 +222,6 @@ fn free_road_car_speed_agrees() {
 }
 
 #[test]
-#[ignore = "pending behaviour alignment (branch behave): SUMO pedestrians dawdle (about 0.89 m/s on the road, striping dawdling 0.2)"]
 fn pedestrian_crossing_speed_agrees() {
     let Some(r) = report() else { return };
     let sc = scenario(r, "c");
@@ -236,7 +235,6 @@ fn pedestrian_crossing_speed_agrees() {
 }
 
 #[test]
-#[ignore = "pending behaviour alignment (branch behave): SUMO cars wait for an ego standing past its stop line (mutual waits, timeouts in a and d)"]
 fn single_car_outcomes_agree() {
     let Some(r) = report() else { return };
     let mut bad = Vec::new();
