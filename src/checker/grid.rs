@@ -49,9 +49,8 @@ impl Axis {
     }
 
     /// Every anchor inside [lo, hi] is a node; the gaps between consecutive anchors (and the
-    /// ends) are split uniformly so that no two nodes are more than `res(x)` apart, where
-    /// `res` gives the wanted spacing at the gap's start.
-    pub fn anchored(lo: f64, hi: f64, anchors: &[f64], res: impl Fn(f64) -> f64) -> Self {
+    /// ends) are split uniformly so that no two nodes are more than `res` apart.
+    pub fn anchored(lo: f64, hi: f64, anchors: &[f64], res: f64) -> Self {
         let mut knots: Vec<f64> = vec![lo];
         let mut inner: Vec<f64> = anchors
             .iter()
@@ -67,7 +66,7 @@ impl Axis {
         knots.push(hi);
         let mut points = vec![lo];
         for w in knots.windows(2) {
-            let k = (((w[1] - w[0]) / res(w[0])).ceil() as usize).max(1);
+            let k = (((w[1] - w[0]) / res).ceil() as usize).max(1);
             for j in 1..=k {
                 points.push(if j == k {
                     w[1]
@@ -118,12 +117,6 @@ impl Axis {
             }
         }
     }
-
-    /// The two nodes around `x` (clamped): the cell that contains it.
-    pub fn cell(&self, x: f64) -> (usize, usize) {
-        let [(i, _), (j, _)] = self.weights(x);
-        (i, j)
-    }
 }
 
 /// Resolution of the discretization.
@@ -135,10 +128,9 @@ pub struct Resolution {
     pub vel: f64,
     /// Position step of the pedestrian along its crossing path (m).
     pub ped_pos: f64,
-    /// Position step of the ego from its start to where its rear has left the last crossing
-    /// (m), and whether the places where road users stop are grid nodes: the ego's start,
-    /// crossing edges and conflict-zone boundaries, the pedestrians' kerbs.
-    pub junction_pos: f64,
+    /// Whether the places where road users stop are grid nodes: the ego's start and its
+    /// front just on the junction, crossing edges and conflict-zone boundaries, the cars'
+    /// resting points, the pedestrians' kerbs.
     pub stop_nodes: bool,
 }
 
@@ -149,7 +141,6 @@ impl Resolution {
         pos: 2.0,
         vel: 2.0,
         ped_pos: 1.0,
-        junction_pos: 2.0,
         stop_nodes: true,
     };
     /// A coarse grid for tests and quick looks.
@@ -157,7 +148,6 @@ impl Resolution {
         pos: 4.0,
         vel: 5.0,
         ped_pos: 2.5,
-        junction_pos: 4.0,
         stop_nodes: true,
     };
     /// A very coarse uniform grid, small enough for explicit exports.
@@ -165,7 +155,6 @@ impl Resolution {
         pos: 8.0,
         vel: 5.0,
         ped_pos: 5.0,
-        junction_pos: 8.0,
         stop_nodes: false,
     };
 }
@@ -242,13 +231,7 @@ impl Grid {
             for c in &ego.crossings {
                 anchors.extend([c.s - c.half_extent - half, c.s + c.half_extent + half]);
             }
-            Axis::anchored(start, ego.window_exit_s, &anchors, |x| {
-                if x < junction_end - 1e-9 {
-                    res.junction_pos
-                } else {
-                    res.pos
-                }
-            })
+            Axis::anchored(start, ego.window_exit_s, &anchors, res.pos)
         } else {
             Axis::covering(start, ego.window_exit_s, res.pos)
         };
@@ -263,7 +246,7 @@ impl Grid {
                         route.window_entry_s,
                         route.window_exit_s,
                         &car_stop_points(map, r, stop_margin),
-                        |_| res.pos,
+                        res.pos,
                     )
                 } else {
                     Axis::covering(route.window_entry_s, route.window_exit_s, res.pos)
@@ -278,7 +261,7 @@ impl Grid {
                 let len = c.path.length();
                 if res.stop_nodes {
                     // The kerb where a pedestrian waits: half its length before the road.
-                    let step = |_| res.ped_pos;
+                    let step = res.ped_pos;
                     let kerb_fwd = c.road_start - ped_len / 2.0;
                     let kerb_back = c.road_end + ped_len / 2.0;
                     [
@@ -439,9 +422,7 @@ mod tests {
 
     #[test]
     fn anchored_axis_keeps_anchors_and_spacing() {
-        let a = Axis::anchored(0.0, 10.0, &[1.5, 1.6, 8.5, 12.0], |x| {
-            if x < 5.0 { 1.0 } else { 2.0 }
-        });
+        let a = Axis::anchored(0.0, 10.0, &[1.5, 1.6, 8.5, 12.0], 1.0);
         let p = a.points();
         assert_eq!(p.first(), Some(&0.0));
         assert_eq!(p.last(), Some(&10.0));
@@ -449,10 +430,7 @@ mod tests {
         assert!(!p.contains(&1.6), "anchors within 0.2 m merge: {p:?}");
         for w in p.windows(2) {
             let gap = w[1] - w[0];
-            assert!(
-                gap > 0.0 && gap <= if w[0] < 5.0 { 1.0 } else { 2.0 } + 1e-12,
-                "{p:?}"
-            );
+            assert!(gap > 0.0 && gap <= 1.0 + 1e-12, "{p:?}");
         }
         assert_eq!(
             a.weights(1.5)[0],

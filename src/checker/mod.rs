@@ -263,13 +263,20 @@ pub fn safe_actions(ps: &[f64; 4], threshold: f64) -> [bool; 4] {
 
 /// The action with the highest P_S (the fastest one among ties).
 pub fn safest_action(ps: &[f64; 4]) -> usize {
-    let mut best = 0;
-    for a in 1..4 {
-        if ps[a] >= ps[best] {
-            best = a;
+    safest_allowed(ps, &[true; 4])
+}
+
+/// The allowed action with the highest P_S (the fastest among ties); the safest action when
+/// none is allowed.
+pub fn safest_allowed(ps: &[f64; 4], allowed: &[bool; 4]) -> usize {
+    let all = !allowed.iter().any(|&a| a);
+    let mut best: Option<usize> = None;
+    for a in 0..4 {
+        if (all || allowed[a]) && best.is_none_or(|b| ps[a] >= ps[b]) {
+            best = Some(a);
         }
     }
-    best
+    best.unwrap_or(0)
 }
 
 /// A shared, loaded table.

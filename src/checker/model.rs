@@ -38,6 +38,13 @@ pub struct CheckerParams {
     pub threshold: f64,
 }
 
+impl CheckerParams {
+    /// Simulation steps of `sim_dt` in one model step: how long a decision is held.
+    pub fn steps_per_model_step(&self, sim_dt: f64) -> u32 {
+        (self.dt / sim_dt).round().max(1.0) as u32
+    }
+}
+
 impl Default for CheckerParams {
     fn default() -> Self {
         CheckerParams {
@@ -406,7 +413,7 @@ impl Model {
         let d = g.decode(st);
         let dt = self.checker.dt;
         let vmax = self.params.speed_limit;
-        let substeps = ((dt / self.params.dt).round() as usize).max(1);
+        let substeps = self.checker.steps_per_model_step(self.params.dt) as usize;
         let (es, ev) = (g.ego_s.value(d.ego_s), g.speed.value(d.ego_v));
         let ego_dims = map.vtypes.ego;
         let car: Vec<(usize, f64, Vec<f64>)> = match d.car {

@@ -92,13 +92,7 @@ impl Shield {
     pub fn allowed(&mut self, ps: &[f64; 4]) -> [bool; 4] {
         let best = ps.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         match self.kind {
-            ShieldKind::Threshold => {
-                let mut safe = std::array::from_fn(|a| ps[a] > self.threshold);
-                if !safe.iter().any(|&s| s) {
-                    safe[super::safest_action(ps)] = true;
-                }
-                safe
-            }
+            ShieldKind::Threshold => super::safe_actions(ps, self.threshold),
             ShieldKind::Budget => {
                 let m = *self.slack.get_or_insert_with(|| {
                     let m0 = (1.0 - self.threshold) - (1.0 - best);

@@ -107,7 +107,7 @@ pub fn validate(
             let mut world = MirrorWorld::new(map.clone(), world_params, scenario.clone());
             let (mut successes, mut collisions) = (0, 0);
             // The model's semantics: each action held for one model step.
-            let hold = (checker.dt / params.dt).round().max(1.0) as u32;
+            let hold = checker.steps_per_model_step(params.dt);
             for k in 0..episodes {
                 world.reset_to(
                     splitmix64(seed ^ (st as u64) << 8 ^ u64::from(k)),

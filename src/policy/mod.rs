@@ -95,9 +95,10 @@ impl Hold {
 
     /// The steps one model step of the table lasts in simulation steps.
     pub fn of_table(table: &SharedTable) -> u32 {
-        (table.meta.checker.dt / table.meta.params.dt)
-            .round()
-            .max(1.0) as u32
+        table
+            .meta
+            .checker
+            .steps_per_model_step(table.meta.params.dt)
     }
 
     pub fn reset(&mut self) {

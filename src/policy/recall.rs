@@ -30,10 +30,8 @@ impl Recall {
         self.pedestrians.clear();
     }
 
-    /// Records this step's belief; returns it with the recalled road users added as certain
-    /// tracks, or `None` when nothing is recalled.
-    pub fn update(&mut self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
-        let scene = belief.most_likely();
+    /// Records this step's belief (every step).
+    pub fn update(&mut self, belief: &Belief) {
         for e in self.cars.iter_mut() {
             e.1 += 1;
         }
@@ -48,17 +46,8 @@ impl Recall {
             .retain(|(c, age)| *age <= horizon && !cars.iter().any(|t| t.id == c.id));
         self.pedestrians
             .retain(|(p, age)| *age <= horizon && !peds.iter().any(|t| t.id == p.id));
-        let recalled_cars: Vec<Car> = self
-            .cars
-            .iter()
-            .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
-            .collect();
-        let recalled_peds: Vec<Pedestrian> = self
-            .pedestrians
-            .iter()
-            .map(|&(p, age)| advance_pedestrian(map, p, dt * f64::from(age)))
-            .collect();
         // Remember what was detected at this step.
+        let scene = belief.most_likely();
         let seen = |id| cars.iter().any(|t| t.id == id && t.observed);
         self.cars
             .extend(scene.cars.iter().filter(|c| seen(c.id)).map(|&c| (c, 0)));
@@ -70,9 +59,28 @@ impl Recall {
                 .filter(|p| seen(p.id))
                 .map(|&p| (p, 0)),
         );
+    }
+
+    /// The belief last passed to [`Recall::update`] with the recalled road users added as
+    /// certain tracks, or `None` when nothing is recalled (only needed when deciding).
+    pub fn augment(&self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
+        // Entries of age 0 are this step's detections, which the belief holds itself.
+        let recalled_cars: Vec<Car> = self
+            .cars
+            .iter()
+            .filter(|e| e.1 > 0)
+            .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
+            .collect();
+        let recalled_peds: Vec<Pedestrian> = self
+            .pedestrians
+            .iter()
+            .filter(|e| e.1 > 0)
+            .map(|&(p, age)| advance_pedestrian(map, p, dt * f64::from(age)))
+            .collect();
         if recalled_cars.is_empty() && recalled_peds.is_empty() {
             return None;
         }
+        let scene = belief.most_likely();
         fn certain<T>(id: crate::scene::EntityId, x: T) -> Track<T> {
             Track {
                 id,

@@ -193,13 +193,18 @@ impl Policy for DecomposedQ {
     }
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
-        let recalled = self
-            .recall
-            .as_mut()
-            .and_then(|r| r.update(map, params.dt, belief));
-        let belief = recalled.as_ref().unwrap_or(belief);
+        if let Some(r) = &mut self.recall {
+            r.update(belief);
+        }
         let mut hold = self.hold;
-        let a = hold.next(|| self.decide_belief(map, belief).0);
+        let a = hold.next(|| {
+            let recalled = self
+                .recall
+                .as_ref()
+                .and_then(|r| r.augment(map, params.dt, belief));
+            self.decide_belief(map, recalled.as_ref().unwrap_or(belief))
+                .0
+        });
         self.hold = hold;
         a
     }

@@ -6,8 +6,8 @@
 use super::recall::Recall;
 use super::{Hold, Policy, RuleBased};
 use crate::belief::{Belief, Qmdp};
-use crate::checker::SharedTable;
 use crate::checker::shield::{Shield, ShieldKind};
+use crate::checker::{SharedTable, safest_allowed};
 use crate::map::Map;
 use crate::params::Params;
 
@@ -59,17 +59,6 @@ impl SafeRuleBased {
     }
 }
 
-/// The allowed action with the highest P_S (the fastest among ties).
-pub fn safest_allowed(ps: &[f64; 4], allowed: &[bool; 4]) -> usize {
-    let mut best: Option<usize> = None;
-    for a in 0..4 {
-        if allowed[a] && best.is_none_or(|b| ps[a] >= ps[b]) {
-            best = Some(a);
-        }
-    }
-    best.unwrap_or_else(|| crate::checker::safest_action(ps))
-}
-
 impl Policy for SafeRuleBased {
     fn name(&self) -> &'static str {
         "safe-rule-based"
@@ -82,10 +71,13 @@ impl Policy for SafeRuleBased {
     }
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
-        let recalled = self.recall.update(map, params.dt, belief);
-        let belief = recalled.as_ref().unwrap_or(belief);
+        self.recall.update(belief);
         let mut hold = self.hold;
-        let a = hold.next(|| self.decide(map, params, belief).0);
+        let a = hold.next(|| {
+            let recalled = self.recall.augment(map, params.dt, belief);
+            self.decide(map, params, recalled.as_ref().unwrap_or(belief))
+                .0
+        });
         self.hold = hold;
         a
     }
