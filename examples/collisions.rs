@@ -4,7 +4,7 @@
 //!
 //! cargo run --release --example collisions [scenario] [policy] [updater] [episodes] [shown]
 //! (SHOW_STEPS=N: how many steps are shown before each collision; QMDP=presence|threshold;
-//! SHIELD=budget|threshold. "safe" is the λ-threshold set, for reference.)
+//! SHIELD=budget|threshold; HOLD=interruptible|fixed; OUTCOME=timeout shows timeouts instead. "safe" is the λ-threshold set, for reference.)
 
 use std::sync::Arc;
 
@@ -14,7 +14,7 @@ use safeturn::checker::{CheckerParams, PsTable, safe_actions};
 use safeturn::eval::{Controller, run_episode};
 use safeturn::map::Map;
 use safeturn::params::Params;
-use safeturn::policy::{Policy, PolicyContext, PolicyKind, RuleBased};
+use safeturn::policy::{HoldMode, Policy, PolicyContext, PolicyKind, RuleBased};
 use safeturn::rl::model::QNet;
 use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
@@ -63,6 +63,7 @@ fn main() -> safeturn::Result<()> {
         qmdp,
         shield: ShieldKind::parse(&std::env::var("SHIELD").unwrap_or_else(|_| "budget".into()))?,
         decision_steps: None,
+        hold: HoldMode::parse(&std::env::var("HOLD").unwrap_or_else(|_| "fixed".into()))?,
     };
     let mut pol = kind.build(&ctx)?;
     let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
@@ -139,7 +140,11 @@ fn main() -> safeturn::Result<()> {
                 cars, peds, tracks
             ));
         })?;
-        if outcome == Outcome::Collision {
+        let wanted = match std::env::var("OUTCOME").as_deref() {
+            Ok("timeout") => Outcome::Timeout,
+            _ => Outcome::Collision,
+        };
+        if outcome == wanted {
             collisions += 1;
             if printed < shown {
                 printed += 1;

@@ -73,6 +73,46 @@ pub struct PolicyContext {
     /// Steps each decision is held; `None`: the table's model step for the masked policies,
     /// the training's action repeat for plain RL.
     pub decision_steps: Option<u32>,
+    /// Whether the masked policies may cut a held decision short.
+    pub hold: HoldMode,
+}
+
+/// Consecutive steps in which the shield must refuse a held action before an interruptible
+/// hold is cut short: one noisy frame is not enough (docs/checker.md, "Interruptible holds").
+pub const INTERRUPT_STRIKES: u32 = 2;
+
+/// Whether a masked policy keeps a held decision whatever it observes meanwhile.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum HoldMode {
+    /// Held for the whole period (the shield's guarantee is stated for this controller).
+    #[default]
+    Fixed,
+    /// Re-checked every step: the decision is taken anew once the shield has not allowed the
+    /// held action in [`INTERRUPT_STRIKES`] consecutive observed states.
+    Interruptible,
+}
+
+impl HoldMode {
+    pub const VALID: &'static str = "interruptible, fixed";
+
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "interruptible" => Ok(HoldMode::Interruptible),
+            "fixed" => Ok(HoldMode::Fixed),
+            _ => Err(Error::InvalidArgument(format!(
+                "unknown hold mode '{s}'; valid: {}",
+                Self::VALID
+            ))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            HoldMode::Interruptible => "interruptible",
+            HoldMode::Fixed => "fixed",
+        }
+    }
 }
 
 /// Holds a policy's decision for a number of simulation steps: the table's P_S(s, a) means
@@ -82,6 +122,7 @@ pub struct Hold {
     pub period: u32,
     left: u32,
     action: usize,
+    strikes: u32,
 }
 
 impl Hold {
@@ -90,6 +131,7 @@ impl Hold {
             period: period.max(1),
             left: 0,
             action: 0,
+            strikes: 0,
         }
     }
 
@@ -105,9 +147,27 @@ impl Hold {
         self.left = 0;
     }
 
+    /// The action being held, while a hold runs.
+    pub fn held(&self) -> Option<usize> {
+        (self.left > 0).then_some(self.action)
+    }
+
+    /// Ends the running hold: the next call to [`Hold::next`] decides anew.
+    pub fn interrupt(&mut self) {
+        self.left = 0;
+    }
+
+    /// Counts consecutive checks that found the held action disallowed; true once there are
+    /// `needed` in a row.
+    pub fn strike(&mut self, bad: bool, needed: u32) -> bool {
+        self.strikes = if bad { self.strikes + 1 } else { 0 };
+        self.strikes >= needed
+    }
+
     /// The held action, or a new decision when the hold is over.
     pub fn next(&mut self, decide: impl FnOnce() -> usize) -> usize {
         if self.left == 0 {
+            self.strikes = 0;
             self.action = decide();
             self.left = self.period;
         }
@@ -189,7 +249,11 @@ impl PolicyKind {
             PolicyKind::SafeRuleBased => {
                 let t = table()?;
                 let steps = ctx.decision_steps.unwrap_or_else(|| Hold::of_table(&t));
-                Box::new(SafeRuleBased::new(t, ctx.qmdp, ctx.shield).with_hold(steps))
+                Box::new(
+                    SafeRuleBased::new(t, ctx.qmdp, ctx.shield)
+                        .with_hold(steps)
+                        .with_hold_mode(ctx.hold),
+                )
             }
             PolicyKind::SafeRl => {
                 let t = table()?;
@@ -197,7 +261,8 @@ impl PolicyKind {
                 Box::new(
                     DecomposedQ::safe(net(&ctx.safe_rl)?, t, ctx.shield)
                         .with_qmdp(ctx.qmdp)
-                        .with_hold(steps),
+                        .with_hold(steps)
+                        .with_hold_mode(ctx.hold),
                 )
             }
             PolicyKind::Rl => {

@@ -13,7 +13,7 @@
 use std::sync::Arc;
 
 use super::recall::Recall;
-use super::{Hold, Policy};
+use super::{Hold, HoldMode, Policy};
 use crate::belief::{Belief, Qmdp};
 use crate::checker::SharedTable;
 use crate::checker::shield::{Shield, ShieldKind};
@@ -84,6 +84,7 @@ pub struct DecomposedQ {
     pub qmdp: Qmdp,
     pub shield: Option<Shield>,
     hold: Hold,
+    hold_mode: HoldMode,
     /// The masked policy's memory of road users just missed (`None` for plain RL).
     recall: Option<Recall>,
 }
@@ -95,6 +96,7 @@ impl DecomposedQ {
         DecomposedQ {
             net,
             hold: Hold::new(steps),
+            hold_mode: HoldMode::default(),
             table: Some(table),
             qmdp: Qmdp::default(),
             shield: Some(Shield::new(shield, threshold)),
@@ -105,6 +107,7 @@ impl DecomposedQ {
     pub fn plain(net: Arc<QNet>) -> Self {
         DecomposedQ {
             hold: Hold::new(net.action_repeat()),
+            hold_mode: HoldMode::Fixed,
             net,
             table: None,
             qmdp: Qmdp::default(),
@@ -123,6 +126,12 @@ impl DecomposedQ {
         if let Some(r) = &mut self.recall {
             *r = Recall::new(steps);
         }
+        self
+    }
+
+    /// How a masked policy treats its held decision (plain RL always holds it).
+    pub fn with_hold_mode(mut self, mode: HoldMode) -> Self {
+        self.hold_mode = mode;
         self
     }
 
@@ -197,13 +206,28 @@ impl Policy for DecomposedQ {
             r.update(belief);
         }
         let mut hold = self.hold;
-        let a = hold.next(|| {
-            let recalled = self
+        let mut recalled = None;
+        if let (Some(a), HoldMode::Interruptible, Some(table)) =
+            (hold.held(), self.hold_mode, &self.table)
+        {
+            let b = self
                 .recall
                 .as_ref()
                 .and_then(|r| r.augment(map, params.dt, belief));
-            self.decide_belief(map, recalled.as_ref().unwrap_or(belief))
-                .0
+            let ps = table.ps_belief(map, b.as_ref().unwrap_or(belief), self.qmdp);
+            let bad = self.shield.as_mut().is_some_and(|s| !s.allowed(&ps)[a]);
+            if hold.strike(bad, super::INTERRUPT_STRIKES) {
+                hold.interrupt();
+            }
+            recalled = Some(b);
+        }
+        let a = hold.next(|| {
+            let b = recalled.unwrap_or_else(|| {
+                self.recall
+                    .as_ref()
+                    .and_then(|r| r.augment(map, params.dt, belief))
+            });
+            self.decide_belief(map, b.as_ref().unwrap_or(belief)).0
         });
         self.hold = hold;
         a

@@ -4,7 +4,7 @@
 //! held for the table's model step.
 
 use super::recall::Recall;
-use super::{Hold, Policy, RuleBased};
+use super::{Hold, HoldMode, Policy, RuleBased};
 use crate::belief::{Belief, Qmdp};
 use crate::checker::shield::{Shield, ShieldKind};
 use crate::checker::{SharedTable, safest_allowed};
@@ -16,6 +16,7 @@ pub struct SafeRuleBased {
     pub qmdp: Qmdp,
     pub shield: Shield,
     hold: Hold,
+    hold_mode: HoldMode,
     recall: Recall,
     rule: RuleBased,
 }
@@ -25,6 +26,7 @@ impl SafeRuleBased {
         let threshold = table.meta.checker.threshold;
         SafeRuleBased {
             hold: Hold::new(Hold::of_table(&table)),
+            hold_mode: HoldMode::default(),
             recall: Recall::new(Hold::of_table(&table)),
             table,
             qmdp,
@@ -36,6 +38,11 @@ impl SafeRuleBased {
     pub fn with_hold(mut self, steps: u32) -> Self {
         self.hold = Hold::new(steps);
         self.recall = Recall::new(steps);
+        self
+    }
+
+    pub fn with_hold_mode(mut self, mode: HoldMode) -> Self {
+        self.hold_mode = mode;
         self
     }
 
@@ -73,10 +80,21 @@ impl Policy for SafeRuleBased {
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
         self.recall.update(belief);
         let mut hold = self.hold;
+        let mut recalled = None;
+        if let (Some(a), HoldMode::Interruptible) = (hold.held(), self.hold_mode) {
+            let b = self.recall.augment(map, params.dt, belief);
+            let ps = self
+                .table
+                .ps_belief(map, b.as_ref().unwrap_or(belief), self.qmdp);
+            let bad = !self.shield.allowed(&ps)[a];
+            if hold.strike(bad, super::INTERRUPT_STRIKES) {
+                hold.interrupt();
+            }
+            recalled = Some(b);
+        }
         let a = hold.next(|| {
-            let recalled = self.recall.augment(map, params.dt, belief);
-            self.decide(map, params, recalled.as_ref().unwrap_or(belief))
-                .0
+            let b = recalled.unwrap_or_else(|| self.recall.augment(map, params.dt, belief));
+            self.decide(map, params, b.as_ref().unwrap_or(belief)).0
         });
         self.hold = hold;
         a
