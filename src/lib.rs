@@ -20,6 +20,7 @@ pub mod optim;
 pub mod params;
 pub mod policy;
 pub mod render;
+pub mod report;
 pub mod rl;
 pub mod rnn;
 pub mod scenario;

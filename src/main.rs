@@ -571,6 +571,9 @@ enum Command {
         #[command(flatten)]
         table: TableArgs,
     },
+    /// The evaluation report: Fig. 7, Fig. 6, the P_S calibration and the tables, as a static
+    /// HTML page with SVG and PNG figures and a markdown fragment (docs/report.md).
+    Report(safeturn::report::Args),
     /// Internal: one SUMO worker process of `eval --world sumo` (JSON lines on stdin/stdout).
     #[command(hide = true)]
     SumoWorker {
@@ -1399,6 +1402,7 @@ fn run(cli: Cli) -> Result<()> {
             let map = Arc::new(map.load(&params)?);
             bench_sumo(&map, &params, &sc, episodes, sumo.options()?)
         }
+        Command::Report(args) => safeturn::report::run(&args),
         Command::SumoWorker { sumo, map, table } => {
             let map = Arc::new(map.load(&params)?);
             let m = map.clone();

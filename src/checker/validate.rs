@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use rand::RngExt;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::grid::GridState;
 use super::model::{CheckerParams, scene_of};
@@ -49,7 +49,7 @@ pub struct Sample {
     pub episodes: u32,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationRow {
     pub lo: f64,
     pub hi: f64,

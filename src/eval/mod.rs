@@ -347,40 +347,57 @@ pub fn format_world_comparison(records: &[EvalRecord]) -> String {
     out
 }
 
+/// The column headers of [`format_table`]. The two "± se" columns are two cells each in
+/// [`table_cells`] (value, then standard error).
+pub const TABLE_HEADERS: [&str; 12] = [
+    "scn",
+    "policy",
+    "updater",
+    "world",
+    "episodes",
+    "steps to goal",
+    "goal %",
+    "collision % ± se",
+    "ub95 %",
+    "timeout %",
+    "wall s",
+    "steps (all)",
+];
+
+/// One record's cells as [`format_table`] prints them (the same precision): scenario, policy,
+/// updater, world, episodes, steps to goal, its se, goal %, collision %, its se, ub95 %,
+/// timeout %, wall s, steps over all episodes. Other renderings of the table (the report's
+/// HTML and markdown) use these cells, so every rendering shows the same numbers.
+pub fn table_cells(r: &EvalRecord) -> [String; 14] {
+    [
+        r.scenario.clone(),
+        r.policy.clone(),
+        r.updater.clone(),
+        r.world.clone(),
+        r.episodes.to_string(),
+        format!("{:.1}", r.steps_mean),
+        format!("{:.1}", r.steps_se),
+        format!("{:.2}", 100.0 * r.goal_rate),
+        format!("{:.3}", 100.0 * r.collision_rate),
+        format!("{:.3}", 100.0 * r.collision_se),
+        format!("{:.3}", 100.0 * r.collision_upper95),
+        format!("{:.2}", 100.0 * r.timeout_rate),
+        format!("{:.1}", r.wall_s),
+        format!("{:.1}", r.steps_all_mean),
+    ]
+}
+
 pub fn format_table(records: &[EvalRecord]) -> String {
-    let mut out = String::new();
-    out.push_str(&format!(
+    let h = TABLE_HEADERS;
+    let mut out = format!(
         "{:<4} {:<15} {:<9} {:<7} {:>8} {:>16} {:>8} {:>18} {:>10} {:>9} {:>8} {:>11}\n",
-        "scn",
-        "policy",
-        "updater",
-        "world",
-        "episodes",
-        "steps to goal",
-        "goal %",
-        "collision % ± se",
-        "ub95 %",
-        "timeout %",
-        "wall s",
-        "steps (all)"
-    ));
+        h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], h[8], h[9], h[10], h[11]
+    );
     for r in records {
+        let c = table_cells(r);
         out.push_str(&format!(
-            "{:<4} {:<15} {:<9} {:<7} {:>8} {:>9.1} ± {:<4.1} {:>8.2} {:>10.3} ± {:<5.3} {:>10.3} {:>9.2} {:>8.1} {:>11.1}\n",
-            r.scenario,
-            r.policy,
-            r.updater,
-            r.world,
-            r.episodes,
-            r.steps_mean,
-            r.steps_se,
-            100.0 * r.goal_rate,
-            100.0 * r.collision_rate,
-            100.0 * r.collision_se,
-            100.0 * r.collision_upper95,
-            100.0 * r.timeout_rate,
-            r.wall_s,
-            r.steps_all_mean,
+            "{:<4} {:<15} {:<9} {:<7} {:>8} {:>9} ± {:<4} {:>8} {:>10} ± {:<5} {:>10} {:>9} {:>8} {:>11}\n",
+            c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[12], c[13],
         ));
     }
     out
