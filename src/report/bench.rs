@@ -67,14 +67,27 @@ pub struct UpdaterRow {
     pub tracks_per_step: Option<f64>,
 }
 
-fn read_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<T> {
+/// Reads a bench file of `kind` ("decision" or "updater", read by `flag`).
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path, kind: &str, flag: &str) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| {
+    let not = |e: &dyn std::fmt::Display| {
         Error::Other(format!(
-            "{} is not a {what} (docs/report.md, \"Bench JSON\"): {e}",
+            "{} is not a `safeturn bench {kind}` file (docs/report.md, \"Bench JSON\"): {e}",
             path.display()
         ))
-    })
+    };
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| not(&e))?;
+    match value.get("bench").and_then(|b| b.as_str()) {
+        Some(b) if b == kind => {}
+        Some(b) => {
+            return Err(Error::Other(format!(
+                "{}: \"bench\" is \"{b}\"; {flag} reads a \"{kind}\" file",
+                path.display()
+            )));
+        }
+        None => return Err(not(&"no \"bench\" field")),
+    }
+    serde_json::from_value(value).map_err(|e| not(&e))
 }
 
 fn check_times(path: &Path, rows: usize, times: impl Iterator<Item = f64>) -> Result<()> {
@@ -95,14 +108,7 @@ fn check_times(path: &Path, rows: usize, times: impl Iterator<Item = f64>) -> Re
 
 impl DecisionBench {
     pub fn load(path: &Path) -> Result<Self> {
-        let b: Self = read_json(path, "decision benchmark file")?;
-        if b.bench != "decision" {
-            return Err(Error::Other(format!(
-                "{}: \"bench\" is \"{}\"; --bench-decision reads a \"decision\" file",
-                path.display(),
-                b.bench
-            )));
-        }
+        let b: Self = read_json(path, "decision", "--bench-decision")?;
         check_times(path, b.rows.len(), b.rows.iter().map(|r| r.decision_us))?;
         Ok(b)
     }
@@ -110,14 +116,7 @@ impl DecisionBench {
 
 impl UpdaterBench {
     pub fn load(path: &Path) -> Result<Self> {
-        let b: Self = read_json(path, "belief-update benchmark file")?;
-        if b.bench != "updater" {
-            return Err(Error::Other(format!(
-                "{}: \"bench\" is \"{}\"; --bench-updater reads an \"updater\" file",
-                path.display(),
-                b.bench
-            )));
-        }
+        let b: Self = read_json(path, "updater", "--bench-updater")?;
         check_times(path, b.rows.len(), b.rows.iter().map(|r| r.update_us))?;
         Ok(b)
     }
