@@ -263,7 +263,7 @@ fn the_numbers_in_the_tables_equal_the_json() {
         let (steps, coll) = paper::fig7_value(series, &row[0]).expect("scenarios a–e");
         assert_pm(&row[5], steps.0, steps.1, "paper steps");
         assert_pm(&row[8], 100.0 * coll.0, 100.0 * coll.1, "paper collisions");
-        assert_eq!(row[9].starts_with(series.label), true, "{row:?}");
+        assert!(row[9].starts_with(series.label), "{row:?}");
         assert_eq!(row[9].contains("differs"), !same, "{row:?}");
         paper_marks += usize::from(same);
     }

@@ -216,7 +216,7 @@ fn bar_panel<DB: DrawingBackend>(
         .caption(caption, ("sans-serif", 18))
         .margin(10)
         .margin_right(16)
-        .x_label_area_size(30)
+        .x_label_area_size(34)
         .y_label_area_size(58)
         .build_cartesian_2d(0.0..n as f64, 0.0..ymax)
         .map_err(perr)?;
@@ -287,7 +287,7 @@ fn bar_panel<DB: DrawingBackend>(
         let (x, y) = rel(chart.backend_coord(&(i as f64 + 0.5, 0.0)));
         area.draw(&Text::new(
             format!("scenario {sc}"),
-            (x, y + 8),
+            (x, y + 12),
             TextStyle::from(("sans-serif", 15).into_font()).pos(Pos::new(HPos::Center, VPos::Top)),
         ))
         .map_err(perr)?;
