@@ -493,3 +493,45 @@ fn the_command_line_reports_bad_input_without_panicking() {
     assert!(dir.path().join("out/index.html").exists());
     assert!(dir.path().join("out/fig7.png").exists());
 }
+
+/// The command that wrote docs/report/ (docs/report.md).
+fn committed_args() -> Args {
+    let p = PathBuf::from;
+    Args {
+        mirror: vec![p("docs/eval-mirror.json"), p("docs/eval-updaters.json")],
+        sumo: vec![
+            p("docs/eval-sumo-masked.json"),
+            p("docs/eval-sumo-baselines.json"),
+        ],
+        bench_decision: Some(p("docs/bench-decision.json")),
+        bench_updater: Some(p("docs/bench-updater.json")),
+        calibration: Some(p("docs/ps_calibration")),
+        out: p("docs/report"),
+    }
+}
+
+#[test]
+fn the_committed_report_is_what_the_command_writes() {
+    // Integration tests run in the package root, where the relative paths of the command are.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let a = committed_args();
+    let dir = tempfile::tempdir().unwrap();
+    let inputs = Inputs::load(&a).unwrap();
+    let w = report::write(&inputs, dir.path(), &a.command_line()).unwrap();
+    for f in std::iter::once(&w.html)
+        .chain(std::iter::once(&w.markdown))
+        .chain(&w.figures)
+    {
+        let name = f.file_name().unwrap();
+        let committed = root.join("docs/report").join(name);
+        let fresh = std::fs::read(f).unwrap();
+        let old =
+            std::fs::read(&committed).unwrap_or_else(|e| panic!("{}: {e}", committed.display()));
+        assert!(
+            fresh == old,
+            "docs/report/{} is stale: run `{}`",
+            name.to_string_lossy(),
+            a.command_line()
+        );
+    }
+}
