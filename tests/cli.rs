@@ -1,18 +1,8 @@
 //! The command line on real files, and its errors on bad input.
 
-use std::process::Command;
+mod common;
 
-fn safeturn(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_safeturn"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+use common::safeturn;
 
 #[test]
 fn eval_writes_the_json_contract() {
