@@ -9,11 +9,13 @@
 
 pub mod behavior;
 pub mod belief;
+pub mod bench;
 pub mod checker;
 pub mod error;
 pub mod eval;
 pub mod fidelity;
 pub mod geometry;
+pub mod io;
 pub mod map;
 pub mod obstacles;
 pub mod optim;
@@ -26,6 +28,7 @@ pub mod scenario;
 pub mod scene;
 pub mod seed;
 pub mod sensor;
+pub mod trace;
 pub mod world;
 
 pub use error::{Error, Result};

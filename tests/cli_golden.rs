@@ -586,6 +586,34 @@ fn bench_outputs_keep_their_layout() {
         "1",
     ]);
     c.check("updater.txt", &mask_numbers(&out));
+    // The reports as JSON (an addition of the split; the tables above are unchanged).
+    let mut args = vec![
+        "bench",
+        "decision",
+        "--calls",
+        "10",
+        "--policy",
+        "safe-rule-based",
+        "--json",
+        "decision.json",
+    ];
+    args.extend(tiny);
+    let out = c.ok(&args);
+    assert!(out.ends_with("wrote decision.json\n"), "{out}");
+    c.check("decision.json", &mask_numbers(&c.file("decision.json")));
+    c.ok(&[
+        "bench",
+        "updater",
+        "--updater",
+        "previous",
+        "--steps",
+        "10",
+        "--episodes",
+        "1",
+        "--json",
+        "updater.json",
+    ]);
+    c.check("updater.json", &mask_numbers(&c.file("updater.json")));
     let out = c.ok(&["bench", "sensor", "--calls", "50"]);
     c.check("sensor.txt", &mask_numbers(&out));
     let (code, out, err) = common::run(

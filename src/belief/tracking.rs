@@ -419,3 +419,41 @@ pub fn net_table(rows: &[NetRow]) -> String {
     }
     s
 }
+
+/// [`NetRow`]s of the models in each directory of `dirs`, in order (`track-eval --nets`).
+pub fn evaluate_net_dirs(
+    map: &Map,
+    episodes: &[Episode],
+    dirs: &[std::path::PathBuf],
+) -> Result<Vec<NetRow>> {
+    let mut rows = Vec::new();
+    for dir in dirs {
+        let m = super::ensemble::EnsembleModel::load(dir)?;
+        rows.extend(evaluate_nets(map, episodes, &m, &dir.display().to_string()));
+    }
+    Ok(rows)
+}
+
+/// Scores each updater of `specs` (in parallel, in order), then the joint model if given
+/// (row "joint", with the visibility gate as `gate`): `track-eval`.
+pub fn evaluate_all(
+    map: &Map,
+    episodes: &[Episode],
+    specs: &[UpdaterSpec],
+    joint: Option<std::sync::Arc<super::ensemble::EnsembleModel>>,
+    gate: bool,
+    sensor: &SensorSpec,
+    seed: u64,
+) -> Result<Vec<TrackingRow>> {
+    use rayon::prelude::*;
+    let mut rows = specs
+        .par_iter()
+        .map(|s| evaluate(map, episodes, s, sensor, seed))
+        .collect::<Result<Vec<_>>>()?;
+    if let Some(m) = joint {
+        let mut u = super::ensemble::JointUpdater::new(m)?;
+        u.visibility_gate = gate;
+        rows.push(evaluate_updater(map, episodes, "joint", Box::new(u), seed));
+    }
+    Ok(rows)
+}

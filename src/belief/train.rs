@@ -360,3 +360,36 @@ pub fn curve_svg(curve: &[LossPoint]) -> String {
     s.push_str("</svg>\n");
     s
 }
+
+/// Trains the ensemble with `cfg` on `pool` (progress bar on stderr), saves it to the
+/// directory `out` with its loss curve (`loss_curve.csv`, `loss_curve.svg`), and checks that
+/// the saved file reloads bit-identical. Returns the model, the path of its weights and the
+/// curve.
+pub fn train_to_dir(
+    map: &Arc<Map>,
+    params: &Params,
+    cfg: &TrainConfig,
+    out: &std::path::Path,
+    pool: &rayon::ThreadPool,
+) -> Result<(EnsembleModel, std::path::PathBuf, Vec<LossPoint>)> {
+    let pb = indicatif::ProgressBar::new(1);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg:>10} [{elapsed_precise}] {wide_bar} {pos}/{len} sequences ({per_sec}, eta {eta})",
+        )
+        .expect("template"),
+    );
+    let (mut model, curve) = pool.install(|| train(map, params, cfg, &pb))?;
+    pb.finish_and_clear();
+    let path = model.save(out)?;
+    crate::io::write_text(&out.join("loss_curve.csv"), curve_csv(&curve))?;
+    crate::io::write_text(&out.join("loss_curve.svg"), curve_svg(&curve))?;
+    let loaded = EnsembleModel::load(out)?;
+    if !loaded.same_weights(&model) || loaded.meta != model.meta {
+        return Err(Error::Other(format!(
+            "{}: the reloaded model differs from the trained one",
+            path.display()
+        )));
+    }
+    Ok((model, path, curve))
+}

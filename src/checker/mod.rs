@@ -9,6 +9,7 @@
 //! approximation.)
 
 pub mod explicit;
+pub mod export;
 pub mod grid;
 pub mod model;
 pub mod shield;

@@ -139,6 +139,43 @@ pub fn validate(
         .collect()
 }
 
+/// Horizon of the Monte Carlo validation's episodes (steps of 0.1 s: 300 s).
+pub const HORIZON_STEPS: u32 = 3000;
+/// Bin edges of predicted P_S of the validation's calibration table.
+pub const BINS: [f64; 6] = [0.0, 0.5, 0.9, 0.99, 0.999, 1.0];
+
+/// The Monte Carlo validation of a table (`safeturn check --validate N`).
+#[derive(Debug, Clone)]
+pub struct Validation {
+    pub states: usize,
+    pub episodes: u32,
+    /// Wall time of the sampling and the episodes (s).
+    pub seconds: f64,
+    /// Calibration per bin of [`BINS`].
+    pub rows: Vec<CalibrationRow>,
+}
+
+/// Follows the safest policy in the mirror for `episodes` episodes from each of `n_states`
+/// sampled canonical states (horizon [`HORIZON_STEPS`], seed 7) and pools the outcomes into
+/// the bins of [`BINS`].
+pub fn run(
+    map: &Arc<Map>,
+    params: &Params,
+    table: &PsTable,
+    n_states: usize,
+    episodes: u32,
+) -> Result<Validation> {
+    let t0 = std::time::Instant::now();
+    let samples = validate(map, params, table, n_states, episodes, HORIZON_STEPS, 7)?;
+    let rows = calibration(&samples, &BINS);
+    Ok(Validation {
+        states: n_states,
+        episodes,
+        seconds: t0.elapsed().as_secs_f64(),
+        rows,
+    })
+}
+
 /// Pools samples into bins of predicted P_S.
 pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
     edges

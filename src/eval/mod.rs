@@ -1,10 +1,9 @@
 //! Batch evaluation: episodes in parallel, each seeded from (run seed, scenario, episode
 //! index), so results are bit-identical for any number of threads.
 
+pub mod episodes;
 pub mod metrics;
 
-use std::io::Write;
-use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -201,6 +200,70 @@ pub fn evaluate(
     Ok((results, record))
 }
 
+/// Evaluates every (scenario, policy, updater) triple on the mirror, in that order, each with
+/// [`evaluate`] and a progress bar, on `pool`. With `out`, the records are rewritten there
+/// after each triple and every episode is appended to [`episodes::episodes_path`] of it
+/// (started afresh).
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_grid(
+    map: &Arc<Map>,
+    params: &Params,
+    scenarios: &[Scenario],
+    policies: &[PolicyKind],
+    specs: &[UpdaterSpec],
+    ctx: &PolicyContext,
+    episodes: u64,
+    seed: u64,
+    pool: &rayon::ThreadPool,
+    out: Option<&std::path::Path>,
+) -> Result<Vec<EvalRecord>> {
+    let mut records: Vec<EvalRecord> = Vec::new();
+    let episodes_file = out.map(episodes::episodes_path);
+    if let Some(path) = &episodes_file {
+        // A fresh run: the episodes of each record are appended after it.
+        crate::io::create_parent(path)?;
+        std::fs::File::create(path).map_err(|e| Error::Write {
+            path: path.clone(),
+            source: e,
+        })?;
+    }
+    for sc in scenarios {
+        for &pk in policies {
+            for spec in specs {
+                let pb = progress_bar(episodes);
+                pb.set_prefix(format!("{} {} {}", sc.name, pk.name(), spec.name()));
+                let (results, rec) =
+                    pool.install(|| evaluate(map, params, sc, pk, ctx, spec, episodes, seed, &pb))?;
+                pb.finish_and_clear();
+                if let Some(path) = &episodes_file {
+                    let lines: Vec<episodes::EpisodeRecord> = results
+                        .iter()
+                        .map(|r| episodes::EpisodeRecord::mirror(&rec, r))
+                        .collect();
+                    crate::io::append_jsonl(path, &lines)?;
+                }
+                records.push(rec);
+                if let Some(path) = out {
+                    crate::io::write_json_atomic(path, &records)?;
+                }
+            }
+        }
+    }
+    Ok(records)
+}
+
+/// Reads an evaluation file (`eval --out`, mirror or SUMO): its records.
+pub fn read_records(path: &std::path::Path) -> Result<Vec<EvalRecord>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| {
+        Error::InvalidArgument(format!(
+            "{} is not an evaluation file (a JSON array written by safeturn eval --out): {e}",
+            path.display()
+        ))
+    })
+}
+
+/// The progress bar of an evaluation of `total` episodes (hidden when stderr is no terminal).
 pub fn progress_bar(total: u64) -> ProgressBar {
     let pb = ProgressBar::new(total);
     pb.set_style(
@@ -208,59 +271,6 @@ pub fn progress_bar(total: u64) -> ProgressBar {
             .expect("valid template"),
     );
     pb
-}
-
-/// Writes `value` as pretty JSON through a temporary file and a rename, so a reader never
-/// sees a half-written file.
-pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> Result<()> {
-    write_atomic(path, |f| {
-        serde_json::to_writer_pretty(&mut *f, value)?;
-        f.write_all(b"\n")?;
-        Ok(())
-    })
-}
-
-/// Appends one JSON object per line to `path` in a single write, then syncs.
-pub fn append_jsonl<T: Serialize>(path: &Path, values: &[T]) -> Result<()> {
-    let werr = |e| Error::Write {
-        path: path.to_path_buf(),
-        source: e,
-    };
-    let mut buf = Vec::new();
-    for v in values {
-        serde_json::to_writer(&mut buf, v).map_err(|e| Error::Other(e.to_string()))?;
-        buf.push(b'\n');
-    }
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .map_err(werr)?;
-    f.write_all(&buf).map_err(werr)?;
-    f.sync_all().map_err(werr)
-}
-
-fn write_atomic(
-    path: &Path,
-    body: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
-) -> Result<()> {
-    let werr = |e| Error::Write {
-        path: path.to_path_buf(),
-        source: e,
-    };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(werr)?;
-    }
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = std::path::PathBuf::from(tmp);
-    {
-        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp).map_err(werr)?);
-        body(&mut f).map_err(werr)?;
-        let f = f.into_inner().map_err(|e| werr(e.into_error()))?;
-        f.sync_all().map_err(werr)?;
-    }
-    std::fs::rename(&tmp, path).map_err(werr)
 }
 
 /// The terminal table of evaluation records.

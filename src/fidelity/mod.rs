@@ -325,7 +325,7 @@ pub fn command(
     let table = format_table(&report);
     print!("{table}");
     let json = out.join("fidelity.json");
-    crate::eval::write_json_atomic(&json, &report)?;
+    crate::io::write_json_atomic(&json, &report)?;
     let txt = out.join("table.txt");
     std::fs::write(&txt, &table).map_err(|e| Error::Write {
         path: txt.clone(),

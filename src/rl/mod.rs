@@ -1,6 +1,6 @@
 //! Reinforcement learning: a hand-written Q-network (MLP 12-32-32-32-32-4, Adam), experience
 //! replay, double DQN on the canonical scenario of the mirror simulator, model files, the
-//! learning-curve CSV and SVG plot. The policies built on the networks are in
+//! learning-curve CSV and SVG plot, and training as a job ([`train::train_to_files`]). The policies built on the networks are in
 //! [`crate::policy::rl`].
 
 pub mod dqn;
@@ -9,3 +9,4 @@ pub mod mlp;
 pub mod model;
 pub mod plot;
 pub mod replay;
+pub mod train;

@@ -94,7 +94,7 @@ impl QNet {
     }
 
     pub fn save(&self, path: &Path) -> Result<()> {
-        crate::eval::write_json_atomic(path, &self.to_file())
+        crate::io::write_json_atomic(path, &self.to_file())
     }
 
     /// Checks a parsed file: format, versions, shapes, action set, weight count, checksum.

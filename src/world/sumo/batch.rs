@@ -31,7 +31,10 @@ use crate::scene::Outcome;
 use crate::seed::episode_seed;
 use crate::sensor::Sensor;
 
+pub use crate::eval::episodes::{BatchOutcome, EpisodeRecord, episodes_path};
+
 use super::{SumoOptions, SumoWorld};
+use crate::world::World;
 
 /// Marks a result line on a worker's stdout.
 pub const MARKER: &str = "@@safeturn-result ";
@@ -52,26 +55,6 @@ pub struct Task {
     pub seed: u64,
 }
 
-/// How an episode ended, including a worker that died twice on it.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum BatchOutcome {
-    Goal,
-    Collision,
-    Timeout,
-    Failed,
-}
-
-impl From<Outcome> for BatchOutcome {
-    fn from(o: Outcome) -> Self {
-        match o {
-            Outcome::Goal => BatchOutcome::Goal,
-            Outcome::Collision => BatchOutcome::Collision,
-            Outcome::Timeout | Outcome::Running => BatchOutcome::Timeout,
-        }
-    }
-}
-
 /// A worker's answer to a task.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct TaskResult {
@@ -88,50 +71,6 @@ pub struct TaskResult {
     pub collision: Option<String>,
 }
 
-/// One line of the episodes file.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct EpisodeRecord {
-    pub scenario: String,
-    pub policy: String,
-    #[serde(default = "default_updater")]
-    pub updater: String,
-    pub world: String,
-    pub seed: u64,
-    pub episode: u64,
-    pub outcome: BatchOutcome,
-    pub steps: u32,
-    pub attempts: u32,
-    pub disagreements: u64,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub error: Option<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub collision: Option<String>,
-}
-
-impl EpisodeRecord {
-    /// The line of a mirror episode (one attempt, no SUMO report).
-    pub fn mirror(record: &EvalRecord, r: &EpisodeResult) -> Self {
-        EpisodeRecord {
-            scenario: record.scenario.clone(),
-            policy: record.policy.clone(),
-            updater: record.updater.clone(),
-            world: record.world.clone(),
-            seed: record.seed,
-            episode: r.episode,
-            outcome: r.outcome.into(),
-            steps: r.steps,
-            attempts: 1,
-            disagreements: 0,
-            error: None,
-            collision: None,
-        }
-    }
-}
-
-fn default_updater() -> String {
-    UpdaterKind::Previous.name().to_string()
-}
-
 /// Builds the policies' context (the P_S table of a policy that needs one) in a worker.
 pub type ContextFn<'a> = &'a dyn Fn(PolicyKind) -> Result<PolicyContext>;
 
@@ -144,12 +83,6 @@ pub struct SumoEvalRecord {
     pub failed: u64,
     /// Steps where SUMO's collision report and the oriented-box test disagreed.
     pub collision_disagreements: u64,
-}
-
-/// The episodes file that goes with an evaluation output `FILE.json`: `FILE.episodes.jsonl`.
-pub fn episodes_path(out: &Path) -> PathBuf {
-    let stem = out.with_extension("");
-    PathBuf::from(format!("{}.episodes.jsonl", stem.display()))
 }
 
 /// Runs the worker protocol on stdin/stdout until stdin closes.
@@ -660,4 +593,114 @@ pub fn summarize_records(
             .count() as u64,
         collision_disagreements: records.iter().map(|r| r.disagreements).sum(),
     }
+}
+
+/// Checks, in this process, that the map, SUMO and every scenario's configuration load, so a
+/// broken setup fails once here instead of in every episode of the workers.
+pub fn preflight(
+    map: Arc<Map>,
+    params: Params,
+    scenarios: &[Scenario],
+    opts: SumoOptions,
+) -> Result<()> {
+    let Some(first) = scenarios.first() else {
+        return Ok(());
+    };
+    let mut w = SumoWorld::new(map, params, first.clone(), opts)?;
+    for sc in scenarios {
+        w.set_scenario(sc.clone());
+        w.reset(0)?;
+    }
+    Ok(())
+}
+
+/// A SUMO evaluation grid (`eval --world sumo`): every (scenario, policy) pair, on `workers`
+/// worker processes started from `spec`.
+pub struct Grid<'a> {
+    pub scenarios: &'a [Scenario],
+    pub policies: &'a [PolicyKind],
+    pub updater: UpdaterKind,
+    pub episodes: u64,
+    pub seed: u64,
+    pub workers: usize,
+    /// JSON output, rewritten after each pair; the episodes go to [`episodes_path`] of it,
+    /// from which a batch started again resumes.
+    pub out: Option<&'a Path>,
+}
+
+impl Grid<'_> {
+    /// Checks the counts: at least one episode and one worker.
+    pub fn validate(&self) -> Result<()> {
+        if self.episodes == 0 {
+            return Err(Error::InvalidArgument(
+                "--episodes must be at least 1".into(),
+            ));
+        }
+        if self.workers == 0 {
+            return Err(Error::InvalidArgument(
+                "--workers must be at least 1".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One evaluated pair of a [`Grid`].
+#[derive(Debug, Clone)]
+pub struct GridRecord {
+    pub record: SumoEvalRecord,
+    /// The first failed episode's error message, from the episodes file.
+    pub first_failure: Option<String>,
+}
+
+/// The log file of the workers of an evaluation output `FILE.json`: `FILE.workers.log`.
+pub fn workers_log_path(out: &Path) -> PathBuf {
+    PathBuf::from(format!("{}.workers.log", out.with_extension("").display()))
+}
+
+/// Runs a [`Grid`] on SUMO (each pair with [`evaluate`] and a progress bar), writing its JSON
+/// after each pair; the records in order.
+pub fn evaluate_grid(spec: &WorkerSpec, grid: &Grid<'_>) -> Result<Vec<GridRecord>> {
+    grid.validate()?;
+    let episodes_file = grid.out.map(episodes_path);
+    let mut records: Vec<SumoEvalRecord> = Vec::new();
+    for sc in grid.scenarios {
+        for &pk in grid.policies {
+            let pb = crate::eval::progress_bar(grid.episodes);
+            pb.set_prefix(format!("{} {}", sc.name, pk.name()));
+            let (_, rec) = evaluate(
+                spec,
+                sc,
+                pk,
+                grid.updater,
+                grid.episodes,
+                grid.seed,
+                grid.workers,
+                episodes_file.as_deref(),
+                &pb,
+            )?;
+            pb.finish_and_clear();
+            records.push(rec);
+            if let Some(path) = grid.out {
+                crate::io::write_json_atomic(path, &records)?;
+            }
+        }
+    }
+    Ok(records
+        .into_iter()
+        .map(|record| {
+            let first_failure = if record.failed > 0 {
+                episodes_file
+                    .as_deref()
+                    .and_then(|p| read_failures(p, &record.record.scenario).ok())
+                    .and_then(|v| v.into_iter().next())
+            } else {
+                None
+            };
+            GridRecord {
+                record,
+                first_failure,
+            }
+        })
+        .collect())
 }

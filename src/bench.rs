@@ -1,0 +1,646 @@
+//! Benchmarks: the cost of each part of the pipeline, measured on fixed scenes and returned as
+//! typed, serializable reports (`safeturn bench ...` prints them; `--json` writes them, e.g.
+//! for the paper's Fig. 6: decision time and belief-update time against the number of cars).
+//!
+//! - [`decision`]: one policy call with 1 to 10 cars and one pedestrian (with [`network`]).
+//! - [`updater`]: one belief update per step with 10 cars and one pedestrian.
+//! - [`sensor`]: one sensor call on a crowded scene, and the occlusion tests alone.
+//! - [`mirror`]: the mirror simulator's episodes/s and entity-steps/s.
+//! - [`sumo`]: libsumo's own step against the whole controller loop.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use crate::belief::{Belief, UpdaterKind, UpdaterSpec};
+use crate::error::{Error, Result};
+use crate::eval::{self, Controller};
+use crate::map::Map;
+use crate::obstacles::{Side, building};
+use crate::params::Params;
+use crate::policy::{PolicyContext, PolicyKind, RuleBased};
+use crate::scenario::{Scenario, SensorSpec};
+use crate::scene::{Car, EgoState, OnCrossing, Pedestrian, Scene};
+use crate::sensor::{self as sensing, Sensor};
+use crate::world::sumo::{SumoOptions, SumoWorld};
+use crate::world::{MirrorWorld, World};
+
+/// Costs of the hand-written Q-network ([`network`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct NetworkReport {
+    /// One batch-1 forward pass (µs).
+    pub forward_us: f64,
+    /// One double-DQN training step on a batch of 32 (µs).
+    pub train_step_us: f64,
+}
+
+/// One (policy, number of cars) cell of [`decision`].
+#[derive(Debug, Clone, Serialize)]
+pub struct DecisionRow {
+    pub policy: String,
+    pub cars: usize,
+    pub pedestrians: usize,
+    /// (entity, ego) pairs the decomposition evaluates: (cars + 1) × 2.
+    pub pairs: usize,
+    pub mean_us: f64,
+    pub median_us: f64,
+    pub p99_us: f64,
+}
+
+/// Decision time per policy call ([`decision`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct DecisionReport {
+    /// Calls per (policy, number of cars).
+    pub calls: u64,
+    pub network: NetworkReport,
+    pub rows: Vec<DecisionRow>,
+}
+
+/// Decision time of one policy call (decomposition, P_S lookups, Q evaluations) with 1 to 10
+/// cars and one pedestrian, `calls` calls each, on this thread; first the network's own costs
+/// ([`network`] with at least 1000 calls).
+pub fn decision(
+    map: &Map,
+    params: &Params,
+    policies: &[PolicyKind],
+    ctx: &PolicyContext,
+    calls: u64,
+) -> Result<DecisionReport> {
+    if calls == 0 {
+        return Err(Error::InvalidArgument("--calls must be at least 1".into()));
+    }
+    let network = network(calls.max(1000));
+    let mut rows = Vec::new();
+    for &pk in policies {
+        let mut pol = pk.build(ctx)?;
+        for n in 1..=10usize {
+            let belief = Belief::new(decision_scene(map, n));
+            let pairs = (n + 1) * 2;
+            let mut times = Vec::with_capacity(calls as usize);
+            let mut sink = 0usize;
+            for _ in 0..calls {
+                let t = Instant::now();
+                sink += pol.act(map, params, std::hint::black_box(&belief));
+                times.push(t.elapsed().as_secs_f64() * 1e6);
+            }
+            std::hint::black_box(sink);
+            times.sort_by(f64::total_cmp);
+            let mean = times.iter().sum::<f64>() / times.len() as f64;
+            rows.push(DecisionRow {
+                policy: pk.name().to_string(),
+                cars: n,
+                pedestrians: 1,
+                pairs,
+                mean_us: mean,
+                median_us: times[times.len() / 2],
+                p99_us: times[(times.len() * 99 / 100).min(times.len() - 1)],
+            });
+        }
+    }
+    Ok(DecisionReport {
+        calls,
+        network,
+        rows,
+    })
+}
+
+/// The hand-written network's own costs: one batch-1 forward pass (`calls` × 10), and one
+/// double-DQN training step on a batch of 32 (`calls`; three batched forwards, backward, Adam).
+pub fn network(calls: u64) -> NetworkReport {
+    use crate::rl::dqn::Learner;
+    use crate::rl::mlp::{Mlp, Q_LAYERS};
+    use crate::rl::replay::Transition;
+    use rand::{RngExt, SeedableRng};
+    let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mlp = Mlp::<f32>::init(&Q_LAYERS, || r.random::<f64>());
+    let x: Vec<[f32; 12]> = (0..64)
+        .map(|_| std::array::from_fn(|_| 2.0 * r.random::<f32>() - 1.0))
+        .collect();
+    let mut out = [0f32; 4];
+    let t = Instant::now();
+    for i in 0..calls * 10 {
+        mlp.forward1(std::hint::black_box(&x[i as usize % 64]), &mut out);
+        std::hint::black_box(&out);
+    }
+    let fwd = t.elapsed().as_secs_f64() * 1e6 / (calls * 10) as f64;
+    let data: Vec<Transition> = (0..64)
+        .map(|i| Transition {
+            s: x[i],
+            a: (i % 4) as u8,
+            r: 0.0,
+            s2: x[(i + 1) % 64],
+            done: i % 9 == 0,
+            mask2: [true; 4],
+        })
+        .collect();
+    let mut learner = Learner::new(mlp, 1e-4, 0.95);
+    let w = vec![1.0f32; 32];
+    let t = Instant::now();
+    for k in 0..calls {
+        let batch: Vec<&Transition> = (0..32).map(|i| &data[(i + k as usize) % 64]).collect();
+        std::hint::black_box(learner.train_batch(&batch, &w));
+    }
+    let step = t.elapsed().as_secs_f64() * 1e6 / calls as f64;
+    NetworkReport {
+        forward_us: fwd,
+        train_step_us: step,
+    }
+}
+
+/// One updater of [`updater`].
+#[derive(Debug, Clone, Serialize)]
+pub struct UpdaterRow {
+    pub updater: String,
+    /// Wall time per step (µs).
+    pub wall_us: f64,
+    /// CPU time per step (µs), where /proc/self/stat is readable.
+    pub cpu_us: Option<f64>,
+    /// Tracks of the belief per step, on average.
+    pub tracks: f64,
+}
+
+/// Belief update cost per step ([`updater`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct UpdaterReport {
+    pub cars: usize,
+    pub pedestrians: usize,
+    pub buildings: usize,
+    pub episodes: u32,
+    pub steps: u32,
+    pub rows: Vec<UpdaterRow>,
+}
+
+/// Update cost per step on a scene of 10 cars and 1 pedestrian driving through the junction
+/// (both buildings), observed by the evaluation sensor, one thread, for each updater of
+/// `kinds` (their models in `models`).
+pub fn updater(
+    map: &Arc<Map>,
+    params: &Params,
+    kinds: &[UpdaterKind],
+    models: &Path,
+    steps: u32,
+    episodes: u32,
+) -> Result<UpdaterReport> {
+    if steps == 0 || episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--steps and --episodes must be at least 1".into(),
+        ));
+    }
+    let mut base = crowded_scene(map)?;
+    base.pedestrians.truncate(1);
+    let mut sensor = Sensor::new(SensorSpec::EVALUATION)?;
+    // The observation stream: cars advance along their routes at their speed (wrapping back to
+    // the window entry), the pedestrian walks its crossing.
+    let mut obs = Vec::new();
+    for ep in 0..episodes {
+        sensor.reset(u64::from(ep));
+        let mut scene = base.clone();
+        let mut stream = Vec::new();
+        for t in 0..steps {
+            scene.step = t;
+            stream.push(sensor.observe(map, &scene));
+            for c in &mut scene.cars {
+                let (r, s) = c.route.expect("bench cars have routes");
+                let route = &map.routes[r];
+                let mut s = s + c.speed * params.dt;
+                if s > route.window_exit_s {
+                    s = route.window_entry_s;
+                }
+                let (p, h) = route.pose(s);
+                c.pos = p;
+                c.heading = h;
+                c.route = Some((r, s));
+            }
+            for p in &mut scene.pedestrians {
+                if let Some(on) = p.on.as_mut() {
+                    let len = map.crossings[on.crossing].path.length();
+                    on.s = (on.s + on.dir * p.speed * params.dt).rem_euclid(len);
+                    let (pos, _) = map.crossings[on.crossing].path.to_world(on.s, on.t);
+                    p.pos = pos;
+                }
+            }
+        }
+        obs.push(stream);
+    }
+    let mut rows = Vec::new();
+    for &k in kinds {
+        let spec = UpdaterSpec::load(k, models)?;
+        let mut upd = spec.build(&SensorSpec::EVALUATION)?;
+        let mut tracks = 0usize;
+        let start = Instant::now();
+        let cpu0 = cpu_seconds();
+        for (ep, stream) in obs.iter().enumerate() {
+            upd.reset(ep as u64);
+            for o in stream {
+                upd.update(map, std::hint::black_box(o));
+                tracks += upd.belief().car_tracks().len() + upd.belief().pedestrian_tracks().len();
+            }
+        }
+        let wall = start.elapsed().as_secs_f64();
+        let cpu = cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
+        let n = f64::from(steps) * f64::from(episodes);
+        rows.push(UpdaterRow {
+            updater: k.name().to_string(),
+            wall_us: 1e6 * wall / n,
+            cpu_us: cpu.map(|c| 1e6 * c / n),
+            tracks: tracks as f64 / n,
+        });
+    }
+    Ok(UpdaterReport {
+        cars: base.cars.len(),
+        pedestrians: base.pedestrians.len(),
+        buildings: base.obstacles.len(),
+        episodes,
+        steps,
+        rows,
+    })
+}
+
+/// One sensor configuration of [`sensor`].
+#[derive(Debug, Clone, Serialize)]
+pub struct SensorRow {
+    pub name: String,
+    pub us_per_call: f64,
+    pub calls_per_s: f64,
+    pub detections_per_call: f64,
+}
+
+/// Sensor cost per call ([`sensor`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct SensorReport {
+    pub cars: usize,
+    pub pedestrians: usize,
+    pub buildings: usize,
+    /// Targets whose sight line a building blocks, of `targets`.
+    pub occluded: usize,
+    pub targets: usize,
+    pub calls: u64,
+    pub rows: Vec<SensorRow>,
+    /// The occlusion tests alone: µs per call, calls/s, ns per target.
+    pub occlusion_us_per_call: f64,
+    pub occlusion_calls_per_s: f64,
+    pub occlusion_ns_per_target: f64,
+}
+
+/// Sensor cost per call on a crowded scene (10 cars, 10 pedestrians, two buildings) for the
+/// evaluation, default and perfect sensors, and of the occlusion tests alone.
+pub fn sensor(map: &Map, calls: u64) -> Result<SensorReport> {
+    if calls == 0 {
+        return Err(Error::InvalidArgument("--calls must be at least 1".into()));
+    }
+    let scene = crowded_scene(map)?;
+    let lines = sensing::sight_lines(map, &scene);
+    let occluded = lines.iter().filter(|l| !l.visible).count();
+    let configs = [
+        (
+            "evaluation (0.5 m, 0.5 m/s, rates 0.1)",
+            SensorSpec::EVALUATION,
+        ),
+        ("default (0.5 + 0.1 d, rates 0.1)", SensorSpec::DEFAULT),
+        ("perfect", SensorSpec::PERFECT),
+    ];
+    let mut rows = Vec::new();
+    for (name, spec) in configs {
+        let mut sensor = Sensor::new(spec)?;
+        sensor.reset(7);
+        let mut detections = 0u64;
+        let start = Instant::now();
+        for _ in 0..calls {
+            let obs = sensor.observe(map, std::hint::black_box(&scene));
+            detections += obs.scene.cars.len() as u64 + obs.scene.pedestrians.len() as u64;
+        }
+        let wall = start.elapsed().as_secs_f64();
+        rows.push(SensorRow {
+            name: name.to_string(),
+            us_per_call: 1e6 * wall / calls as f64,
+            calls_per_s: calls as f64 / wall,
+            detections_per_call: detections as f64 / calls as f64,
+        });
+    }
+    // The ray tests alone.
+    let start = Instant::now();
+    let mut visible = 0u64;
+    for _ in 0..calls {
+        visible += sensing::sight_lines(map, std::hint::black_box(&scene))
+            .iter()
+            .filter(|l| l.visible)
+            .count() as u64;
+    }
+    let wall = start.elapsed().as_secs_f64();
+    std::hint::black_box(visible);
+    Ok(SensorReport {
+        cars: scene.cars.len(),
+        pedestrians: scene.pedestrians.len(),
+        buildings: scene.obstacles.len(),
+        occluded,
+        targets: lines.len(),
+        calls,
+        rows,
+        occlusion_us_per_call: 1e6 * wall / calls as f64,
+        occlusion_calls_per_s: calls as f64 / wall,
+        occlusion_ns_per_target: 1e9 * wall / (calls as f64 * lines.len() as f64),
+    })
+}
+
+/// One thread count of [`mirror`].
+#[derive(Debug, Clone, Serialize)]
+pub struct MirrorRow {
+    pub threads: usize,
+    pub wall_s: f64,
+    pub steps: u64,
+    pub entity_steps: u64,
+}
+
+/// Mirror simulator throughput ([`mirror`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct MirrorReport {
+    pub scenario: String,
+    pub episodes: u64,
+    /// One thread, then all of rayon's threads (one row if that is one).
+    pub rows: Vec<MirrorRow>,
+}
+
+/// Mirror simulator throughput with the rule-based ego on the previous observation: the same
+/// `episodes` on one thread and on all of rayon's threads.
+pub fn mirror(
+    map: &Arc<Map>,
+    params: &Params,
+    sc: &Scenario,
+    episodes: u64,
+) -> Result<MirrorReport> {
+    if episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--episodes must be at least 1".into(),
+        ));
+    }
+    let sensor = Sensor::new(sc.sensor)?;
+    let mut rows = Vec::new();
+    for threads in [1usize, rayon::current_num_threads()] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::Other(e.to_string()))?;
+        let start = Instant::now();
+        let (steps, entity_steps) = pool.install(|| {
+            use rayon::prelude::*;
+            (0..episodes)
+                .into_par_iter()
+                .map_init(
+                    || {
+                        (
+                            MirrorWorld::new(map.clone(), *params, sc.clone()),
+                            sensor.clone(),
+                            UpdaterSpec::from(UpdaterKind::Previous)
+                                .build(&sc.sensor)
+                                .expect("pass-through"),
+                            RuleBased,
+                        )
+                    },
+                    |(w, sensor, upd, pol), ep| {
+                        let mut entity_steps = 0u64;
+                        let seed = crate::seed::episode_seed(99, sc.name, ep);
+                        let ctl = Controller {
+                            sensor,
+                            updater: upd.as_mut(),
+                            policy: pol,
+                        };
+                        eval::run_episode(w, ctl, params, seed, |v| {
+                            entity_steps += v.truth.entity_count() as u64;
+                        })
+                        .expect("mirror episodes do not fail");
+                        (u64::from(w.scene().step), entity_steps)
+                    },
+                )
+                .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+        });
+        let wall = start.elapsed().as_secs_f64();
+        rows.push(MirrorRow {
+            threads,
+            wall_s: wall,
+            steps,
+            entity_steps,
+        });
+        if threads == rayon::current_num_threads() {
+            break;
+        }
+    }
+    Ok(MirrorReport {
+        scenario: sc.name.to_string(),
+        episodes,
+        rows,
+    })
+}
+
+/// SUMO's own step against the controller loop ([`sumo`]); times in seconds over the run.
+#[derive(Debug, Clone, Serialize)]
+pub struct SumoReport {
+    /// "C++" or "Python libsumo".
+    pub api: String,
+    pub scenario: String,
+    pub episodes: u64,
+    /// Controller steps (the resets' insertion steps excluded).
+    pub steps: u64,
+    pub entity_steps: u64,
+    /// Inside `simulation.step`, scaled to the controller steps.
+    pub step_s: f64,
+    /// The whole controller loop.
+    pub loop_s: f64,
+    /// Reading the state, scaled to the controller steps.
+    pub read_s: f64,
+    /// The ego's commands and the collision query.
+    pub control_s: f64,
+    /// Inserting the scenario's demand.
+    pub spawn_s: f64,
+    /// The controller itself: sensor, belief updater, policy.
+    pub policy_s: f64,
+    /// In `load` (the resets).
+    pub load_s: f64,
+    pub wall_s: f64,
+}
+
+/// Steps/s of libsumo's own step against the whole controller loop, in one run: the time
+/// spent inside `simulation.step` is measured within the loop that also reads the state,
+/// spawns the demand, runs the policy and sets the ego's speed.
+pub fn sumo(
+    map: &Arc<Map>,
+    params: &Params,
+    sc: &Scenario,
+    episodes: u64,
+    opts: SumoOptions,
+) -> Result<SumoReport> {
+    if episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--episodes must be at least 1".into(),
+        ));
+    }
+    let api = if opts.cpp { "C++" } else { "Python libsumo" };
+    let mut w = SumoWorld::new(map.clone(), *params, sc.clone(), opts)?;
+    w.log_disagreements = false;
+    let mut pol = PolicyKind::RuleBased.build(&PolicyContext::default())?;
+    let mut sensor = Sensor::new(sc.sensor)?;
+    let mut upd = UpdaterSpec::from(UpdaterKind::Previous).build(&sc.sensor)?;
+    let mut policy_time = Duration::ZERO;
+    let mut loop_time = Duration::ZERO;
+    let mut entity_steps = 0u64;
+    let mut steps = 0u64;
+    let start = Instant::now();
+    for ep in 0..episodes {
+        let seed = crate::seed::episode_seed(99, sc.name, ep);
+        w.reset(seed)?;
+        sensor.reset(seed);
+        upd.reset(seed);
+        pol.reset(seed);
+        let t_loop = Instant::now();
+        while !w.outcome().is_terminal() {
+            // The controller: sensor, belief updater, policy (as in eval::run_episode).
+            let t = Instant::now();
+            let observation = sensor.observe(w.map(), w.scene());
+            upd.update(w.map(), &observation);
+            let a = pol.act(w.map(), params, upd.belief());
+            policy_time += t.elapsed();
+            entity_steps += w.scene().entity_count() as u64;
+            w.step(params.ego_actions[a])?;
+            steps += 1;
+        }
+        loop_time += t_loop.elapsed();
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let st = *w.stats();
+    // The reset's own insertion step is part of load, not of the loop.
+    let scale = steps as f64 / st.steps as f64;
+    Ok(SumoReport {
+        api: api.to_string(),
+        scenario: sc.name.to_string(),
+        episodes,
+        steps,
+        entity_steps,
+        step_s: st.step_time.as_secs_f64() * scale,
+        loop_s: loop_time.as_secs_f64(),
+        read_s: st.read_time.as_secs_f64() * scale,
+        control_s: st.control_time.as_secs_f64(),
+        spawn_s: st.spawn_time.as_secs_f64(),
+        policy_s: policy_time.as_secs_f64(),
+        load_s: st.load_time.as_secs_f64(),
+        wall_s: wall,
+    })
+}
+
+/// A scene with `n_cars` cars spread over the car routes inside the window, one pedestrian on
+/// a crossing, as the belief sees it (routes unknown).
+pub fn decision_scene(map: &Map, n_cars: usize) -> Scene {
+    let ego_route = map.ego();
+    let s0 = ego_route.stop_line_s - map.vtypes.ego.length / 2.0;
+    let (pos, heading) = ego_route.pose(s0);
+    let mut cars = Vec::new();
+    for i in 0..n_cars {
+        let r = map.car_routes[i % map.car_routes.len()];
+        let route = &map.routes[r];
+        let s = route.window_entry_s
+            + (route.stop_line_s - route.window_entry_s)
+                * ((i / map.car_routes.len()) as f64 + 1.0)
+                / 4.0;
+        let (p, h) = route.pose(s);
+        cars.push(Car {
+            id: i as u32 + 1,
+            pos: p,
+            heading: h,
+            speed: 5.0,
+            route: None,
+        });
+    }
+    let c = &map.crossings[0];
+    let s = c.path.length() / 3.0;
+    let (p, h) = c.path.to_world(s, 0.0);
+    Scene {
+        step: 0,
+        ego: EgoState {
+            s: s0,
+            speed: 3.0,
+            pos,
+            heading,
+        },
+        cars,
+        pedestrians: vec![Pedestrian {
+            id: 101,
+            pos: p,
+            heading: h,
+            speed: 1.0,
+            on: Some(OnCrossing {
+                crossing: 0,
+                s,
+                t: 0.0,
+                dir: 1.0,
+            }),
+        }],
+        obstacles: vec![],
+    }
+}
+
+/// A crowded scene for the sensor and updater benchmarks: 10 cars spread over the car routes,
+/// 10 pedestrians over the crossings, both buildings (the scenario table's largest width).
+pub fn crowded_scene(map: &Map) -> Result<Scene> {
+    let ego_route = map.ego();
+    let s0 = ego_route.stop_line_s - map.vtypes.ego.length / 2.0;
+    let (pos, heading) = ego_route.pose(s0);
+    let mut cars = Vec::new();
+    for i in 0..10u32 {
+        let r = map.car_routes[i as usize % map.car_routes.len()];
+        let route = &map.routes[r];
+        let s = route.window_entry_s
+            + (route.stop_line_s - route.window_entry_s) * f64::from(i / 4 + 1) / 4.0;
+        let (p, h) = route.pose(s);
+        cars.push(Car {
+            id: i + 1,
+            pos: p,
+            heading: h,
+            speed: 5.0,
+            route: Some((r, s)),
+        });
+    }
+    let mut pedestrians = Vec::new();
+    for i in 0..10u32 {
+        let k = i as usize % map.crossings.len();
+        let c = &map.crossings[k];
+        let s = c.path.length() * f64::from(i + 1) / 11.0;
+        let (p, h) = c.path.to_world(s, 0.0);
+        pedestrians.push(Pedestrian {
+            id: 100 + i,
+            pos: p,
+            heading: h,
+            speed: 1.0,
+            on: Some(OnCrossing {
+                crossing: k,
+                s,
+                t: 0.0,
+                dir: 1.0,
+            }),
+        });
+    }
+    Ok(Scene {
+        step: 0,
+        ego: EgoState {
+            s: s0,
+            speed: 0.0,
+            pos,
+            heading,
+        },
+        cars,
+        pedestrians,
+        obstacles: vec![
+            building(map, Side::West, 25.0)?,
+            building(map, Side::East, 25.0)?,
+        ],
+    })
+}
+
+/// CPU time (user + system) of this process from /proc/self/stat, if available: the
+/// benchmark's cost without the time other processes take from a shared machine.
+pub fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let after = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let (u, s): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    Some((u + s) / 100.0)
+}
