@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Sets up everything the tests need on a fresh machine (pinned SUMO in .venv, Rust crates)
-# and runs the whole test suite. Usage: scripts/test.sh [extra cargo test args]
+# Sets up everything the tests need on a fresh machine (pinned SUMO in .venv, Rust crates),
+# runs clippy (warnings are errors) and the whole test suite. Usage: scripts/test.sh [extra cargo test args]
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -8,4 +8,9 @@ scripts/setup-sumo.sh
 scripts/setup-storm.sh
 # The SUMO world embeds the venv's Python (pyo3): build against that interpreter.
 export PYO3_PYTHON="$ROOT/.venv/bin/python"
+# Lints: clippy with warnings as errors (rustup's component; added if this toolchain lacks it).
+if ! cargo clippy --version >/dev/null 2>&1; then
+    rustup component add clippy
+fi
+cargo clippy --release --locked --all-targets -- -D warnings
 cargo test --release --locked "$@"
