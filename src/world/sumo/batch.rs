@@ -619,9 +619,13 @@ pub fn preflight(
 pub struct Grid<'a> {
     pub scenarios: &'a [Scenario],
     pub policies: &'a [PolicyKind],
+    /// The belief updater every policy acts on.
     pub updater: UpdaterKind,
+    /// Episodes per (scenario, policy).
     pub episodes: u64,
+    /// Run seed; each episode's seed is derived from it, the scenario and the episode index.
     pub seed: u64,
+    /// Worker processes (results do not depend on it).
     pub workers: usize,
     /// JSON output, rewritten after each pair; the episodes go to [`episodes_path`] of it,
     /// from which a batch started again resumes.
