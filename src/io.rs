@@ -38,6 +38,17 @@ pub fn append_jsonl<T: Serialize>(path: &Path, values: &[T]) -> Result<()> {
     f.sync_all().map_err(werr)
 }
 
+/// Writes one JSON object per line through a temporary file and a rename.
+pub fn write_jsonl_atomic<T: Serialize>(path: &Path, values: &[T]) -> Result<()> {
+    write_atomic(path, |f| {
+        for v in values {
+            serde_json::to_writer(&mut *f, v)?;
+            f.write_all(b"\n")?;
+        }
+        Ok(())
+    })
+}
+
 /// Writes a file through `PATH.tmp`, a sync and a rename.
 fn write_atomic(
     path: &Path,

@@ -8,6 +8,7 @@ use clap::Args;
 
 use safeturn::belief::{UpdaterKind, UpdaterSpec};
 use safeturn::error::{Error, Result};
+use safeturn::eval::shard::{self, Shard};
 use safeturn::eval::{self, Controller, EvalRecord};
 use safeturn::params::Params;
 use safeturn::policy::PolicyKind;
@@ -51,6 +52,10 @@ pub struct EvalCmd {
     /// SUMO: worker processes, each owning one libsumo. Results do not depend on it.
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
+    /// Run shard K of N: the K-th of N contiguous blocks of each cell's episode indices, with
+    /// the whole run's seeds; `table --out` merges the shards' files.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
     #[command(flatten)]
     pub sumo: SumoArgs,
     #[command(flatten)]
@@ -76,6 +81,8 @@ impl EvalCmd {
                 "--episodes must be at least 1".into(),
             ));
         }
+        let shard = self.shard()?;
+        shard.check(self.episodes)?;
         let map = Arc::new(self.map.load(params)?);
         let ctx = self.table.context(&map, params, &policies)?;
         let pool = super::thread_pool(self.threads)?;
@@ -89,6 +96,7 @@ impl EvalCmd {
             &ctx,
             self.episodes,
             self.seed,
+            shard,
             &pool,
             out,
         )?;
@@ -103,6 +111,10 @@ impl EvalCmd {
         Ok(())
     }
 
+    fn shard(&self) -> Result<Shard> {
+        self.shard.as_deref().map_or(Ok(Shard::WHOLE), Shard::parse)
+    }
+
     /// `eval --world sumo`: worker processes, episodes file for resuming, the mirror's JSON.
     fn run_sumo(self, params: &Params) -> Result<()> {
         let scenarios = Scenario::parse_list(&self.scenario)?;
@@ -114,6 +126,7 @@ impl EvalCmd {
             episodes: self.episodes,
             seed: self.seed,
             workers: self.workers,
+            shard: self.shard()?,
             out: self.out.as_deref(),
         };
         grid.validate()?;
@@ -261,27 +274,61 @@ impl RunCmd {
 pub struct TableCmd {
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
+    /// Write the records as one file (and their episodes as OUT.episodes.jsonl); the shards of
+    /// a run (`eval --shard K/N`) are merged into the run's records.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Also compare the mirror's and SUMO's records of the same cells (steps within 10 %,
     /// collision and timeout rates within each other's 95 % intervals).
     #[arg(long)]
     pub compare_worlds: bool,
+    /// Merge the shards present even if some are missing (the record lists the shards it
+    /// counts); without it a missing shard is an error.
+    #[arg(long)]
+    pub partial: bool,
 }
 impl TableCmd {
     /// Prints the files' records (and the world comparison), writes them as one file.
     pub fn run(self) -> Result<()> {
-        let mut records: Vec<EvalRecord> = Vec::new();
-        for f in &self.files {
-            records.extend(eval::read_records(f)?);
-        }
-        print!("{}", eval::format_table(&records));
+        let files = self
+            .files
+            .iter()
+            .map(|f| shard::read_file(f))
+            .collect::<Result<Vec<_>>>()?;
+        let sharded = files
+            .iter()
+            .any(|f| f.records.iter().any(|r| r.record().shard.is_some()));
+        // Merging reads the episodes files: only when the output needs them.
+        let merged = if sharded || self.out.is_some() {
+            Some(shard::merge(&files, self.partial)?)
+        } else {
+            None
+        };
+        let plain: Vec<EvalRecord> = match &merged {
+            Some(m) => m.records.iter().map(|r| r.record().clone()).collect(),
+            None => files
+                .iter()
+                .flat_map(|f| f.records.iter().map(|r| r.record().clone()))
+                .collect(),
+        };
+        print!("{}", eval::format_table(&plain));
         if self.compare_worlds {
-            print!("\n{}", eval::format_world_comparison(&records));
+            print!("\n{}", eval::format_world_comparison(&plain));
         }
-        if let Some(p) = &self.out {
-            safeturn::io::write_json_atomic(p, &records)?;
+        if let (Some(p), Some(merged)) = (&self.out, &merged) {
+            safeturn::io::write_json_atomic(p, &merged.records)?;
             println!("wrote {}", p.display());
+            let ep = eval::episodes::episodes_path(p);
+            if merged.missing_episodes.len() < merged.records.len() {
+                safeturn::io::write_jsonl_atomic(&ep, &merged.episodes)?;
+                println!("episodes: {}", ep.display());
+            }
+            for c in &merged.missing_episodes {
+                println!(
+                    "no episodes file for {c}: its episodes are not in {}",
+                    ep.display()
+                );
+            }
         }
         Ok(())
     }

@@ -3,6 +3,7 @@
 
 pub mod episodes;
 pub mod metrics;
+pub mod shard;
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -45,6 +46,10 @@ pub struct EvalRecord {
     pub steps_all_mean: f64,
     pub steps_all_se: f64,
     pub wall_s: f64,
+    /// Set on the record of one shard of a run (`eval --shard K/N`), or of a partial merge;
+    /// absent on a whole run and on a complete merge.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<shard::ShardTag>,
 }
 
 impl EvalRecord {
@@ -78,6 +83,7 @@ impl EvalRecord {
             steps_all_mean: s.steps_all_mean,
             steps_all_se: s.steps_all_se,
             wall_s,
+            shard: None,
         }
     }
 }
@@ -145,17 +151,45 @@ pub fn evaluate(
     seed: u64,
     progress: &ProgressBar,
 ) -> Result<(Vec<EpisodeResult>, EvalRecord)> {
-    let updater: UpdaterSpec = updater.into();
     if episodes == 0 {
         return Err(Error::InvalidArgument(
             "--episodes must be at least 1".into(),
         ));
     }
+    evaluate_range(
+        map,
+        params,
+        scenario,
+        policy,
+        ctx,
+        updater,
+        0..episodes,
+        seed,
+        progress,
+    )
+}
+
+/// [`evaluate`] on the episode indices `range` only (one shard of a run): each episode is
+/// seeded as in the whole run, and the record counts the range's episodes.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_range(
+    map: &Arc<Map>,
+    params: &Params,
+    scenario: &Scenario,
+    policy: PolicyKind,
+    ctx: &PolicyContext,
+    updater: impl Into<UpdaterSpec>,
+    range: std::ops::Range<u64>,
+    seed: u64,
+    progress: &ProgressBar,
+) -> Result<(Vec<EpisodeResult>, EvalRecord)> {
+    let updater: UpdaterSpec = updater.into();
+    let episodes = range.end - range.start;
     policy.build(ctx)?; // fail early; each worker thread builds its own below
     updater.build(&scenario.sensor)?;
     let sensor = Sensor::new(scenario.sensor)?;
     let start = Instant::now();
-    let results: Vec<EpisodeResult> = (0..episodes)
+    let results: Vec<EpisodeResult> = range
         .into_par_iter()
         .map_init(
             || {
@@ -214,9 +248,12 @@ pub fn evaluate_grid(
     ctx: &PolicyContext,
     episodes: u64,
     seed: u64,
+    shard: shard::Shard,
     pool: &rayon::ThreadPool,
     out: Option<&std::path::Path>,
 ) -> Result<Vec<EvalRecord>> {
+    shard.check(episodes)?;
+    let range = shard.range(episodes);
     let mut records: Vec<EvalRecord> = Vec::new();
     let episodes_file = out.map(episodes::episodes_path);
     if let Some(path) = &episodes_file {
@@ -230,10 +267,12 @@ pub fn evaluate_grid(
     for sc in scenarios {
         for &pk in policies {
             for spec in specs {
-                let pb = progress_bar(episodes);
+                let pb = progress_bar(range.end - range.start);
                 pb.set_prefix(format!("{} {} {}", sc.name, pk.name(), spec.name()));
-                let (results, rec) =
-                    pool.install(|| evaluate(map, params, sc, pk, ctx, spec, episodes, seed, &pb))?;
+                let (results, mut rec) = pool.install(|| {
+                    evaluate_range(map, params, sc, pk, ctx, spec, range.clone(), seed, &pb)
+                })?;
+                rec.shard = shard.tag(episodes);
                 pb.finish_and_clear();
                 if let Some(path) = &episodes_file {
                     let lines: Vec<episodes::EpisodeRecord> = results

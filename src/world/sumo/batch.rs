@@ -22,16 +22,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::belief::UpdaterKind;
 use crate::error::{Error, Result};
-use crate::eval::{Controller, EpisodeResult, EvalRecord, run_episode, summarize};
+use crate::eval::{Controller, EvalRecord, run_episode};
 use crate::map::Map;
 use crate::params::Params;
 use crate::policy::{PolicyContext, PolicyKind};
 use crate::scenario::Scenario;
-use crate::scene::Outcome;
 use crate::seed::episode_seed;
 use crate::sensor::Sensor;
 
-pub use crate::eval::episodes::{BatchOutcome, EpisodeRecord, episodes_path};
+pub use crate::eval::episodes::{BatchOutcome, EpisodeRecord, SumoEvalRecord, episodes_path};
 
 use super::{SumoOptions, SumoWorld};
 use crate::world::World;
@@ -73,17 +72,6 @@ pub struct TaskResult {
 
 /// Builds the policies' context (the P_S table of a policy that needs one) in a worker.
 pub type ContextFn<'a> = &'a dyn Fn(PolicyKind) -> Result<PolicyContext>;
-
-/// The evaluation record of a SUMO batch: the mirror's fields plus the failed episodes.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct SumoEvalRecord {
-    #[serde(flatten)]
-    pub record: EvalRecord,
-    /// Episodes whose worker died twice (excluded from the rates).
-    pub failed: u64,
-    /// Steps where SUMO's collision report and the oriented-box test disagreed.
-    pub collision_disagreements: u64,
-}
 
 /// Runs the worker protocol on stdin/stdout until stdin closes.
 pub fn worker_main(
@@ -384,13 +372,13 @@ pub fn evaluate(
     scenario: &Scenario,
     policy: PolicyKind,
     updater: UpdaterKind,
-    episodes: u64,
+    episodes: std::ops::Range<u64>,
     seed: u64,
     workers: usize,
     episodes_file: Option<&Path>,
     progress: &ProgressBar,
 ) -> Result<(Vec<EpisodeRecord>, SumoEvalRecord)> {
-    if episodes == 0 {
+    if episodes.is_empty() {
         return Err(Error::InvalidArgument(
             "--episodes must be at least 1".into(),
         ));
@@ -400,9 +388,10 @@ pub fn evaluate(
         Some(p) => read_done(p, scenario.name, policy.name(), updater.name(), seed)?,
         None => BTreeMap::new(),
     };
-    done.retain(|&e, _| e < episodes);
+    done.retain(|e, _| episodes.contains(e));
     progress.inc(done.len() as u64);
-    let todo: VecDeque<(Task, u32)> = (0..episodes)
+    let todo: VecDeque<(Task, u32)> = episodes
+        .clone()
         .filter(|e| !done.contains_key(e))
         .map(|episode| {
             (
@@ -545,7 +534,8 @@ pub fn evaluate(
         });
     }
     let records: Vec<EpisodeRecord> = done.into_values().collect();
-    let summary = summarize_records(&records, scenario, policy, updater, episodes, seed, start);
+    let n = episodes.end - episodes.start;
+    let summary = summarize_records(&records, scenario, policy, updater, n, seed, start);
     Ok((records, summary))
 }
 
@@ -559,23 +549,7 @@ pub fn summarize_records(
     seed: u64,
     start: Instant,
 ) -> SumoEvalRecord {
-    let results: Vec<EpisodeResult> = records
-        .iter()
-        .filter_map(|r| {
-            let outcome = match r.outcome {
-                BatchOutcome::Goal => Outcome::Goal,
-                BatchOutcome::Collision => Outcome::Collision,
-                BatchOutcome::Timeout => Outcome::Timeout,
-                BatchOutcome::Failed => return None,
-            };
-            Some(EpisodeResult {
-                episode: r.episode,
-                outcome,
-                steps: r.steps,
-            })
-        })
-        .collect();
-    let s = summarize(&results);
+    let (s, failed, collision_disagreements) = crate::eval::episodes::summarize_lines(records);
     SumoEvalRecord {
         record: EvalRecord::new(
             scenario.name,
@@ -587,11 +561,8 @@ pub fn summarize_records(
             &s,
             start.elapsed().as_secs_f64(),
         ),
-        failed: records
-            .iter()
-            .filter(|r| r.outcome == BatchOutcome::Failed)
-            .count() as u64,
-        collision_disagreements: records.iter().map(|r| r.disagreements).sum(),
+        failed,
+        collision_disagreements,
     }
 }
 
@@ -627,6 +598,8 @@ pub struct Grid<'a> {
     pub seed: u64,
     /// Worker processes (results do not depend on it).
     pub workers: usize,
+    /// The shard of the run's episodes this grid runs (`--shard K/N`).
+    pub shard: crate::eval::shard::Shard,
     /// JSON output, rewritten after each pair; the episodes go to [`episodes_path`] of it,
     /// from which a batch started again resumes.
     pub out: Option<&'a Path>,
@@ -635,11 +608,7 @@ pub struct Grid<'a> {
 impl Grid<'_> {
     /// Checks the counts: at least one episode and one worker.
     pub fn validate(&self) -> Result<()> {
-        if self.episodes == 0 {
-            return Err(Error::InvalidArgument(
-                "--episodes must be at least 1".into(),
-            ));
-        }
+        self.shard.check(self.episodes)?;
         if self.workers == 0 {
             return Err(Error::InvalidArgument(
                 "--workers must be at least 1".into(),
@@ -670,20 +639,22 @@ pub fn evaluate_grid(spec: &WorkerSpec, grid: &Grid<'_>) -> Result<Vec<GridRecor
     let mut records: Vec<SumoEvalRecord> = Vec::new();
     for sc in grid.scenarios {
         for &pk in grid.policies {
-            let pb = crate::eval::progress_bar(grid.episodes);
+            let range = grid.shard.range(grid.episodes);
+            let pb = crate::eval::progress_bar(range.end - range.start);
             pb.set_prefix(format!("{} {}", sc.name, pk.name()));
-            let (_, rec) = evaluate(
+            let (_, mut rec) = evaluate(
                 spec,
                 sc,
                 pk,
                 grid.updater,
-                grid.episodes,
+                range,
                 grid.seed,
                 grid.workers,
                 episodes_file.as_deref(),
                 &pb,
             )?;
             pb.finish_and_clear();
+            rec.record.shard = grid.shard.tag(grid.episodes);
             records.push(rec);
             if let Some(path) = grid.out {
                 crate::io::write_json_atomic(path, &records)?;
