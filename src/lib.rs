@@ -10,6 +10,7 @@
 pub mod behavior;
 pub mod belief;
 pub mod checker;
+pub mod env;
 pub mod error;
 pub mod eval;
 pub mod fidelity;

@@ -103,6 +103,34 @@ pub struct Controller<'a> {
     pub policy: &'a mut dyn Policy,
 }
 
+/// Starts an episode: the world, the sensor and the belief updater from the episode's seed
+/// (each draws its own stream of it). Shared by [`run_episode`] and the Gym-style
+/// [`crate::env::IntersectionEnv`].
+pub fn begin_episode(
+    world: &mut dyn World,
+    sensor: &mut Sensor,
+    updater: &mut dyn BeliefUpdater,
+    seed: u64,
+) -> Result<()> {
+    world.reset(seed)?;
+    sensor.reset(seed);
+    updater.reset(seed);
+    Ok(())
+}
+
+/// The controller's perception of the current step: the sensor's observation of the world,
+/// folded into the belief (`updater.belief()` afterwards). Shared by [`run_episode`] and
+/// [`crate::env::IntersectionEnv`].
+pub fn perceive(
+    world: &dyn World,
+    sensor: &mut Sensor,
+    updater: &mut dyn BeliefUpdater,
+) -> Observation {
+    let observation = sensor.observe(world.map(), world.scene());
+    updater.update(world.map(), &observation);
+    observation
+}
+
 /// Runs one episode to its end: world → sensor → belief updater → policy at every step.
 /// `on_step` sees the ground truth, the observation, the belief and the chosen action index
 /// before each step.
@@ -113,13 +141,10 @@ pub fn run_episode(
     seed: u64,
     mut on_step: impl FnMut(&StepView<'_>),
 ) -> Result<(Outcome, u32)> {
-    world.reset(seed)?;
-    ctl.sensor.reset(seed);
-    ctl.updater.reset(seed);
+    begin_episode(world, ctl.sensor, ctl.updater, seed)?;
     ctl.policy.reset(seed);
     while !world.outcome().is_terminal() {
-        let observation = ctl.sensor.observe(world.map(), world.scene());
-        ctl.updater.update(world.map(), &observation);
+        let observation = perceive(world, ctl.sensor, ctl.updater);
         let belief = ctl.updater.belief();
         let action = ctl.policy.act(world.map(), params, belief);
         on_step(&StepView {
