@@ -9,3 +9,8 @@ scripts/setup-storm.sh
 # The SUMO world embeds the venv's Python (pyo3): build against that interpreter.
 export PYO3_PYTHON="$ROOT/.venv/bin/python"
 cargo test --release --locked "$@"
+# The Python package (python/): build it into the venv, then its tests (Gymnasium's env
+# checker on the mirror and SUMO, the command line's episodes replayed, the vector env).
+scripts/setup-python.sh
+cargo build --release --locked   # target/release/safeturn, which the tests compare against
+"$ROOT/.venv/bin/python" -m pytest -q "$ROOT/python/tests"
