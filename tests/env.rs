@@ -128,7 +128,11 @@ fn the_environment_replays_run_episode_with_the_reference_policy() {
             let seed = episode_seed(3, scenario, episode);
             let (want, outcome, steps) = run_episode_trace(&spec, seed);
             let (got, env_outcome, env_steps, violations) = env_trace(&mut env, seed);
-            assert_eq!((env_outcome, env_steps), (outcome, steps), "{scenario} {policy:?} {episode}");
+            assert_eq!(
+                (env_outcome, env_steps),
+                (outcome, steps),
+                "{scenario} {policy:?} {episode}"
+            );
             // The environment sees every k-th step of the episode.
             let sampled: Vec<_> = want.iter().copied().filter(|t| t.0 % k == 0).collect();
             assert_eq!(got, sampled, "{scenario} {policy:?} episode {episode}");
@@ -219,5 +223,8 @@ fn the_vector_environment_plays_the_same_episodes_as_single_ones() {
             }
         }
     }
-    assert!(episode.iter().any(|&e| e >= n as u64), "some episodes ended");
+    assert!(
+        episode.iter().any(|&e| e >= n as u64),
+        "some episodes ended"
+    );
 }
