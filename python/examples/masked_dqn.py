@@ -13,7 +13,7 @@ pair), Q fused with a min over the rows, argmax over the mask; the same seeded e
 `safeturn eval --seed S` (episode K of seed S), and the library's safe-RL policy
 (`reference="safe-rl"`, models/safe-rl.json, 800k decisions) followed on them as a yardstick.
 
-    .venv/bin/python python/examples/masked_dqn.py --steps 150000 --episodes 300
+    .venv/bin/python python/examples/masked_dqn.py --steps 300000 --episodes 300   # about 25 s
 """
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ def masked_argmax(q, mask):
     return np.where(mask.astype(bool), q, -np.inf).argmax(axis=-1)
 
 
-def train(steps, seed, num_envs=16, batch=64, gamma=0.95, target_every=1000, updates_per_call=2):
+def train(steps, seed, num_envs=16, batch=64, gamma=0.95, target_every=1000, updates_per_call=4):
     rng = np.random.default_rng(seed)
     online = MLP([12, 64, 64, 4], rng)
     target = MLP([12, 64, 64, 4], rng)
@@ -95,7 +95,7 @@ def train(steps, seed, num_envs=16, batch=64, gamma=0.95, target_every=1000, upd
     fresh = np.zeros(num_envs, bool)  # the step after an episode's end is a reset: no transition
     calls, grad_steps, t0 = 0, 0, time.perf_counter()
     ends = {"goal": 0, "collision": 0, "timeout": 0}
-    while n < steps if n < cap else calls * num_envs < steps:
+    while calls * num_envs < steps:
         eps = max(0.05, 1.0 - (calls * num_envs) / (0.5 * steps))
         greedy = masked_argmax(online.forward(obs), mask)
         explore = masked_argmax(rng.random((num_envs, 4)), mask)
@@ -159,7 +159,7 @@ def evaluate(net, scenario, episodes, seed, reference=False):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--steps", type=int, default=150_000, help="training decisions")
+    ap.add_argument("--steps", type=int, default=300_000, help="training decisions")
     ap.add_argument("--episodes", type=int, default=300, help="evaluation episodes per scenario")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--scenarios", default="a,b,c,d,e")
