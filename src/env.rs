@@ -476,6 +476,8 @@ impl<W: World> IntersectionEnv<W> {
         if !self.world.outcome().is_terminal() {
             self.mask_violated = !self.mask[action];
             self.shield.commit(&self.ps, action);
+            // Until the next decision the observation is the updater's latest belief.
+            self.decision_belief = None;
             let accel = self.params.ego_actions[action];
             for _ in 0..self.decision_steps {
                 self.world.step(accel)?;
