@@ -14,3 +14,8 @@ if ! cargo clippy --version >/dev/null 2>&1; then
 fi
 cargo clippy --release --locked --all-targets -- -D warnings
 cargo test --release --locked "$@"
+# The Python package (python/): build it into the venv, then its tests (Gymnasium's env
+# checker on the mirror and SUMO, the command line's episodes replayed, the vector env).
+scripts/setup-python.sh
+cargo build --release --locked   # target/release/safeturn, which the tests compare against
+"$ROOT/.venv/bin/python" -m pytest -q "$ROOT/python/tests"

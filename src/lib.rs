@@ -11,6 +11,7 @@ pub mod behavior;
 pub mod belief;
 pub mod bench;
 pub mod checker;
+pub mod env;
 pub mod error;
 pub mod eval;
 pub mod fidelity;
