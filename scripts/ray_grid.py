@@ -5,7 +5,7 @@ Each task runs the release binary on one shard (`safeturn eval ... --shard K/N -
 DIR/shard-K-of-N.json`); the driver merges the finished shards with `safeturn table --out` after
 each one lands, so OUT.json always holds the merged part of the grid that is done. Resumable: a
 shard whose `.done` marker exists is skipped. Runs on a local Ray instance by default
-(`--address` for a cluster). See docs/report.md ("Evaluation grids on Ray") for how the binary,
+(`--address` for a cluster). See docs/grids.md for how the binary,
 `nets/`, `models/` and `cache/` reach the workers.
 
   .venv/bin/python scripts/ray_grid.py --shards 6 --out results/grid.json -- \
@@ -77,16 +77,13 @@ def shard_out(out: Path, k: int, n: int) -> Path:
     return shard_dir(out) / f"shard-{k}-of-{n}.json"
 
 
-def merge(binary: Path, out: Path, done: list[Path]) -> None:
-    """Merges the finished shards into OUT.json (and OUT.episodes.jsonl) with safeturn table."""
+def merge(binary: Path, out: Path, done: list[Path], n: int) -> None:
+    """Merges the finished shards into OUT.json and OUT.episodes.jsonl with safeturn table
+    (with --partial while shards are missing)."""
     cmd = [str(binary), "table", *map(str, sorted(done)), "--out", str(out)]
-    if len(done) < int(out_shards(done)):
+    if len(done) < n:
         cmd.append("--partial")
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
-
-
-def out_shards(done: list[Path]) -> int:
-    return int(done[0].stem.split("-of-")[1]) if done else 0
 
 
 def main(argv: list[str]) -> int:
@@ -149,10 +146,10 @@ def main(argv: list[str]) -> int:
         marker = shard_out(out, k, n).with_suffix(".done")
         marker.write_text(json.dumps({"shard": f"{k}/{n}", "seconds": secs, "node": node}) + "\n")
         done.append(shard_out(out, k, n))
-        merge(binary, out, done)
+        merge(binary, out, done, n)
         print(f"shard {k}/{n} done in {secs:.1f} s on {node}; merged {len(done)}/{n} into {out}", flush=True)
     if not todo:
-        merge(binary, out, done)
+        merge(binary, out, done, n)
     print(f"grid of {n} shards complete in {time.time() - t0:.1f} s: {out}")
     ray.shutdown()
     return 0

@@ -17,5 +17,6 @@ cargo test --release --locked "$@"
 # The Python package (python/): build it into the venv, then its tests (Gymnasium's env
 # checker on the mirror and SUMO, the command line's episodes replayed, the vector env).
 scripts/setup-python.sh
+scripts/setup-ray.sh   # the sharded-grid driver's test (python/tests/test_ray_grid.py)
 cargo build --release --locked   # target/release/safeturn, which the tests compare against
 "$ROOT/.venv/bin/python" -m pytest -q "$ROOT/python/tests"

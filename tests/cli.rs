@@ -306,3 +306,98 @@ fn table_merges_evaluation_files() {
     );
     assert!(!stderr.contains("panicked"));
 }
+
+#[test]
+fn shards_merge_into_the_whole_run_and_refuse_gaps() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let eval = |out: &str, shard: Option<&str>| {
+        let mut args = vec![
+            "eval",
+            "--scenario",
+            "a,c",
+            "--policy",
+            "rule-based",
+            "--episodes",
+            "25",
+            "--seed",
+            "3",
+            "--out",
+            out,
+        ];
+        if let Some(s) = shard {
+            args.extend(["--shard", s]);
+        }
+        let (ok, _, stderr) = safeturn(&args);
+        assert!(ok, "{stderr}");
+    };
+    eval(&p("whole.json"), None);
+    for k in 1..=3 {
+        eval(&p(&format!("s{k}.json")), Some(&format!("{k}/3")));
+    }
+    let (ok, _, stderr) = safeturn(&[
+        "table",
+        &p("s1.json"),
+        &p("s2.json"),
+        &p("s3.json"),
+        "--out",
+        &p("m.json"),
+    ]);
+    assert!(ok, "{stderr}");
+    let strip = |f: &str| -> Vec<serde_json::Value> {
+        let mut v: Vec<serde_json::Value> =
+            serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap();
+        for r in &mut v {
+            r.as_object_mut().unwrap().remove("wall_s");
+        }
+        v
+    };
+    assert_eq!(strip(&p("m.json")), strip(&p("whole.json")));
+    assert_eq!(
+        std::fs::read_to_string(p("m.episodes.jsonl")).unwrap(),
+        std::fs::read_to_string(p("whole.episodes.jsonl")).unwrap()
+    );
+    // A shard's record says which block it is.
+    let s2 = strip(&p("s2.json"));
+    assert_eq!(s2[0]["shard"]["shards"], serde_json::json!([2]));
+    assert_eq!(s2[0]["episodes"], 8);
+    // A missing shard, a duplicated one and a truncated episodes file are errors.
+    let (ok, _, stderr) = safeturn(&["table", &p("s1.json"), &p("s3.json")]);
+    assert!(
+        !ok && stderr.contains("shards 2 of 3 are missing"),
+        "{stderr}"
+    );
+    let (ok, _, stderr) = safeturn(&[
+        "table",
+        &p("s1.json"),
+        &p("s1.json"),
+        &p("s2.json"),
+        &p("s3.json"),
+    ]);
+    assert!(!ok && stderr.contains("shard 1/3 is in both"), "{stderr}");
+    let (ok, stdout, stderr) = safeturn(&[
+        "table",
+        &p("s1.json"),
+        &p("s3.json"),
+        "--partial",
+        "--out",
+        &p("part.json"),
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("wrote"), "{stdout}");
+    assert_eq!(
+        strip(&p("part.json"))[0]["shard"]["shards"],
+        serde_json::json!([1, 3])
+    );
+    let ep = p("s3.episodes.jsonl");
+    let text = std::fs::read_to_string(&ep).unwrap();
+    let short: Vec<&str> = text.lines().skip(1).collect();
+    std::fs::write(&ep, short.join("\n") + "\n").unwrap();
+    let (ok, _, stderr) = safeturn(&["table", &p("s1.json"), &p("s2.json"), &p("s3.json")]);
+    assert!(!ok && stderr.contains("rerun that shard"), "{stderr}");
+    let (ok, _, stderr) = safeturn(&["eval", "--episodes", "2", "--shard", "1/3"]);
+    assert!(
+        !ok && stderr.contains("cannot be split into 3 shards"),
+        "{stderr}"
+    );
+}

@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# Reproduces the whole evaluation and ends with the report (docs/report/):
+#   mirror  4 policies × scenarios a–e × 10,000 episodes, previous belief  -> docs/eval-mirror.json
+#           masked policies × a, b, e × ensemble, particle × 10,000        -> docs/eval-updaters.json
+#   SUMO    masked policies × a–e × 10,000                                 -> docs/eval-sumo-masked.json
+#           rule-based, rl × a–e × 2,000                                   -> docs/eval-sumo-baselines.json
+#   benches decision and updater (Fig. 6), the P_S calibration, then safeturn report.
+#
+# Usage: scripts/reproduce.sh                 one machine, each job on all its cores
+#        RAY_SHARDS=N scripts/reproduce.sh    each job as N shards on Ray (local, or
+#                                             RAY_ADDRESS=host:port for a cluster)
+#        QUICK=1 scripts/reproduce.sh         100 episodes per cell, into results/reproduce/
+# A finished job is not rerun (its JSON exists and its episodes file is complete); delete the
+# files to redo it. SUMO batches resume from their episodes files.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+scripts/setup-sumo.sh
+export PYO3_PYTHON="$ROOT/.venv/bin/python"
+cargo build --release --locked
+BIN="$ROOT/target/release/safeturn"
+"$BIN" check >/dev/null   # the P_S table, built once into cache/
+
+if [ "${QUICK:-0}" = 1 ]; then
+  OUT=results/reproduce; MASKED=100; BASE=100; VALIDATE=50
+else
+  OUT=docs; MASKED=10000; BASE=2000; VALIDATE=1000
+fi
+mkdir -p "$OUT"
+SHARDS="${RAY_SHARDS:-0}"
+if [ "$SHARDS" != 0 ]; then
+  scripts/setup-ray.sh
+fi
+START=$(date +%s)
+
+# job NAME ARGS...: one evaluation into $OUT/NAME.json, skipped when it is complete.
+job() {
+  local name="$1"; shift
+  local out="$OUT/$name.json"
+  if [ -s "$out" ] && [ ! -e "$out.running" ]; then
+    echo "== $name: $out exists, skipped (delete it to rerun)"
+    return
+  fi
+  touch "$out.running"
+  local t0; t0=$(date +%s)
+  echo "== $name: $*"
+  if [ "$SHARDS" != 0 ]; then
+    "$ROOT/.venv/bin/python" scripts/ray_grid.py --shards "$SHARDS" --binary "$BIN" \
+      ${RAY_ADDRESS:+--address "$RAY_ADDRESS"} --out "$out" -- "$@"
+  else
+    "$BIN" eval "$@" --out "$out" >/dev/null
+  fi
+  rm -f "$out.running"
+  echo "   $name: $(( $(date +%s) - t0 )) s"
+}
+
+job eval-mirror --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
+  --episodes "$MASKED" --seed 1
+job eval-updaters --world mirror --scenario a,b,e --policy safe-rule-based,safe-rl \
+  --updater ensemble,particle --episodes "$MASKED" --seed 1
+job eval-sumo-masked --world sumo --scenario all --policy safe-rl,safe-rule-based \
+  --episodes "$MASKED" --seed 1 --workers 2
+job eval-sumo-baselines --world sumo --scenario all --policy rule-based,rl \
+  --episodes "$BASE" --seed 1 --workers 2
+
+echo "== benches and calibration"
+"$BIN" bench decision --json "$OUT/bench-decision.json" >/dev/null
+"$BIN" bench updater --json "$OUT/bench-updater.json" >/dev/null
+"$BIN" check --validate "$VALIDATE" --validate-plot "$OUT/ps_calibration" >/dev/null
+
+echo "== report"
+"$BIN" report --mirror "$OUT/eval-mirror.json,$OUT/eval-updaters.json" \
+  --sumo "$OUT/eval-sumo-masked.json,$OUT/eval-sumo-baselines.json" \
+  --bench-decision "$OUT/bench-decision.json" --bench-updater "$OUT/bench-updater.json" \
+  --calibration "$OUT/ps_calibration" --out "$OUT/report"
+echo "grid and report in $(( $(date +%s) - START )) s: $OUT/report/index.html"
