@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduces the whole evaluation and ends with the report (docs/report/):
 #   mirror  4 policies × scenarios a–e × 10,000 episodes, previous belief  -> docs/eval-mirror.json
-#           masked policies × a, b, e × ensemble, particle × 10,000        -> docs/eval-updaters.json
+#           4 policies × a–e × ensemble, particle × 10,000                 -> docs/eval-updaters.json
 #   SUMO    masked policies × a–e × 10,000                                 -> docs/eval-sumo-masked.json
 #           rule-based, rl × a–e × 2,000                                   -> docs/eval-sumo-baselines.json
 #   benches decision and updater (Fig. 6), the P_S calibration, then safeturn report.
@@ -56,7 +56,7 @@ job() {
 
 job eval-mirror --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
   --episodes "$MASKED" --seed 1
-job eval-updaters --world mirror --scenario a,b,e --policy safe-rule-based,safe-rl \
+job eval-updaters --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
   --updater ensemble,particle --episodes "$MASKED" --seed 1
 job eval-sumo-masked --world sumo --scenario all --policy safe-rl,safe-rule-based \
   --episodes "$MASKED" --seed 1 --workers 2
