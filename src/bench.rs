@@ -3,7 +3,10 @@
 //! for the paper's Fig. 6: decision time and belief-update time against the number of cars).
 //!
 //! - [`decision`]: one policy call with 1 to 10 cars and one pedestrian (with [`network`]).
-//! - [`updater`]: one belief update per step with 10 cars and one pedestrian.
+//! - [`updater`]: one belief update per step with 1 to 10 cars and one pedestrian.
+//!
+//! The decision and updater reports are also the files `safeturn report` reads for Fig. 6
+//! ([`DecisionReport::load`], [`UpdaterReport::load`]; docs/report.md, "Bench JSON").
 //! - [`sensor`]: one sensor call on a crowded scene, and the occlusion tests alone.
 //! - [`mirror`]: the mirror simulator's episodes/s and entity-steps/s.
 //! - [`sumo`]: libsumo's own step against the whole controller loop.
@@ -12,7 +15,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::belief::{Belief, UpdaterKind, UpdaterSpec};
 use crate::error::{Error, Result};
@@ -28,7 +31,7 @@ use crate::world::sumo::{SumoOptions, SumoWorld};
 use crate::world::{MirrorWorld, World};
 
 /// Costs of the hand-written Q-network ([`network`]).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NetworkReport {
     /// One batch-1 forward pass (µs).
     pub forward_us: f64,
@@ -36,72 +39,172 @@ pub struct NetworkReport {
     pub train_step_us: f64,
 }
 
-/// One (policy, number of cars) cell of [`decision`].
-#[derive(Debug, Clone, Serialize)]
+/// One (policy, number of cars) cell of [`decision`]. Fields as in docs/report.md, "Bench
+/// JSON"; the optional ones may be absent from a file the report reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DecisionRow {
     pub policy: String,
-    pub cars: usize,
-    pub pedestrians: usize,
+    pub n_cars: u32,
+    pub n_pedestrians: u32,
     /// (entity, ego) pairs the decomposition evaluates: (cars + 1) × 2.
-    pub pairs: usize,
-    pub mean_us: f64,
-    pub median_us: f64,
-    pub p99_us: f64,
+    #[serde(default)]
+    pub pairs: Option<u32>,
+    /// Mean wall time of a call that decides (µs), the figure Fig. 6 plots: the masked
+    /// policies and RL hold a decision for several steps and return the held action in the
+    /// calls between, which cost next to nothing.
+    pub decision_us: f64,
+    /// Median of the calls that decide (µs).
+    #[serde(default)]
+    pub median_us: Option<f64>,
+    /// 99th percentile of the calls that decide (µs).
+    #[serde(default)]
+    pub p99_us: Option<f64>,
+    /// Calls that decided, of the bench's `calls`.
+    #[serde(default)]
+    pub decisions: Option<u64>,
+    /// Mean wall time over all calls, held ones included (µs).
+    #[serde(default)]
+    pub call_us: Option<f64>,
+    /// Median over all calls (µs).
+    #[serde(default)]
+    pub call_median_us: Option<f64>,
+    /// 99th percentile over all calls (µs).
+    #[serde(default)]
+    pub call_p99_us: Option<f64>,
 }
 
-/// Decision time per policy call ([`decision`]).
-#[derive(Debug, Clone, Serialize)]
+/// Decision time per policy call ([`decision`]): what `safeturn bench decision --json FILE`
+/// writes and `safeturn report --bench-decision FILE` reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DecisionReport {
+    /// Always "decision".
+    pub bench: String,
     /// Calls per (policy, number of cars).
-    pub calls: u64,
-    pub network: NetworkReport,
+    #[serde(default)]
+    pub calls: Option<u64>,
+    /// Free text (`--note`): the machine, what else ran.
+    #[serde(default)]
+    pub note: Option<String>,
+    #[serde(default)]
+    pub network: Option<NetworkReport>,
     pub rows: Vec<DecisionRow>,
 }
 
-/// Decision time of one policy call (decomposition, P_S lookups, Q evaluations) with 1 to 10
-/// cars and one pedestrian, `calls` calls each, on this thread; first the network's own costs
-/// ([`network`] with at least 1000 calls).
+/// The car counts of the benchmark scenes: 1 to [`MAX_CARS`].
+pub const MAX_CARS: usize = 10;
+
+/// Parses a comma-separated list of car counts (`--cars 1,2,4`), each in 1..=[`MAX_CARS`].
+pub fn parse_cars(spec: &str) -> Result<Vec<usize>> {
+    let mut out = Vec::new();
+    for part in spec.split(',') {
+        let n: usize = part.trim().parse().map_err(|_| {
+            Error::InvalidArgument(format!(
+                "--cars: '{}' is not a number of cars; give a comma-separated list such as 1,2,4,6,8,10",
+                part.trim()
+            ))
+        })?;
+        if !(1..=MAX_CARS).contains(&n) {
+            return Err(Error::InvalidArgument(format!(
+                "--cars: {n} cars; the benchmark scenes hold 1 to {MAX_CARS}"
+            )));
+        }
+        if out.contains(&n) {
+            return Err(Error::InvalidArgument(format!(
+                "--cars: {n} is given twice"
+            )));
+        }
+        out.push(n);
+    }
+    Ok(out)
+}
+
+/// A time in µs rounded to the nanosecond, the resolution of [`Instant`].
+fn ns(us: f64) -> f64 {
+    (us * 1e3).round() / 1e3
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// Median and 99th percentile of sorted times.
+fn median_p99(sorted: &[f64]) -> (f64, f64) {
+    (
+        sorted[sorted.len() / 2],
+        sorted[(sorted.len() * 99 / 100).min(sorted.len() - 1)],
+    )
+}
+
+/// Decision time of one policy call (decomposition, P_S lookups, Q evaluations) for each
+/// number of cars in `cars` and one pedestrian, `calls` calls each, on this thread; first the
+/// network's own costs ([`network`] with at least 1000 calls). Each (policy, cars) starts
+/// from a reset policy, so its first call decides; a call counts as deciding when
+/// [`crate::policy::Policy::decided`] says so.
 pub fn decision(
     map: &Map,
     params: &Params,
     policies: &[PolicyKind],
     ctx: &PolicyContext,
+    cars: &[usize],
     calls: u64,
 ) -> Result<DecisionReport> {
     if calls == 0 {
         return Err(Error::InvalidArgument("--calls must be at least 1".into()));
     }
+    if cars.is_empty() {
+        return Err(Error::InvalidArgument("--cars: no car count".into()));
+    }
     let network = network(calls.max(1000));
     let mut rows = Vec::new();
     for &pk in policies {
         let mut pol = pk.build(ctx)?;
-        for n in 1..=10usize {
+        for &n in cars {
             let belief = Belief::new(decision_scene(map, n));
             let pairs = (n + 1) * 2;
+            pol.reset(0);
             let mut times = Vec::with_capacity(calls as usize);
+            let mut decided = Vec::with_capacity(calls as usize);
             let mut sink = 0usize;
             for _ in 0..calls {
                 let t = Instant::now();
                 sink += pol.act(map, params, std::hint::black_box(&belief));
-                times.push(t.elapsed().as_secs_f64() * 1e6);
+                let us = t.elapsed().as_secs_f64() * 1e6;
+                times.push(us);
+                if pol.decided() {
+                    decided.push(us);
+                }
             }
             std::hint::black_box(sink);
+            if decided.is_empty() {
+                return Err(Error::Other(format!(
+                    "bench decision: {} never decided in {calls} calls",
+                    pk.name()
+                )));
+            }
             times.sort_by(f64::total_cmp);
-            let mean = times.iter().sum::<f64>() / times.len() as f64;
+            decided.sort_by(f64::total_cmp);
+            let (call_median, call_p99) = median_p99(&times);
+            let (median, p99) = median_p99(&decided);
             rows.push(DecisionRow {
                 policy: pk.name().to_string(),
-                cars: n,
-                pedestrians: 1,
-                pairs,
-                mean_us: mean,
-                median_us: times[times.len() / 2],
-                p99_us: times[(times.len() * 99 / 100).min(times.len() - 1)],
+                n_cars: n as u32,
+                n_pedestrians: 1,
+                pairs: Some(pairs as u32),
+                decision_us: ns(mean(&decided)),
+                median_us: Some(ns(median)),
+                p99_us: Some(ns(p99)),
+                decisions: Some(decided.len() as u64),
+                call_us: Some(ns(mean(&times))),
+                call_median_us: Some(ns(call_median)),
+                call_p99_us: Some(ns(call_p99)),
             });
         }
     }
     Ok(DecisionReport {
-        calls,
-        network,
+        bench: "decision".into(),
+        calls: Some(calls),
+        note: None,
+        network: Some(network),
         rows,
     })
 }
@@ -144,55 +247,59 @@ pub fn network(calls: u64) -> NetworkReport {
     }
     let step = t.elapsed().as_secs_f64() * 1e6 / calls as f64;
     NetworkReport {
-        forward_us: fwd,
-        train_step_us: step,
+        forward_us: ns(fwd),
+        train_step_us: ns(step),
     }
 }
 
-/// One updater of [`updater`].
-#[derive(Debug, Clone, Serialize)]
+/// One (updater, number of cars) cell of [`updater`]. Fields as in docs/report.md, "Bench
+/// JSON".
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct UpdaterRow {
     pub updater: String,
-    /// Wall time per step (µs).
-    pub wall_us: f64,
-    /// CPU time per step (µs), where /proc/self/stat is readable.
-    pub cpu_us: Option<f64>,
-    /// Tracks of the belief per step, on average.
-    pub tracks: f64,
+    pub n_cars: u32,
+    pub n_pedestrians: u32,
+    /// Mean wall time of one update (µs), the figure Fig. 6 plots.
+    pub update_us: f64,
+    /// Mean CPU time of this thread per update (µs), where Linux's /proc reports it.
+    #[serde(default)]
+    pub update_cpu_us: Option<f64>,
+    /// Car and pedestrian tracks of the belief per step, on average.
+    #[serde(default)]
+    pub tracks_per_step: Option<f64>,
 }
 
-/// Belief update cost per step ([`updater`]).
-#[derive(Debug, Clone, Serialize)]
+/// Belief update cost per step ([`updater`]): what `safeturn bench updater --json FILE`
+/// writes and `safeturn report --bench-updater FILE` reads.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct UpdaterReport {
-    pub cars: usize,
-    pub pedestrians: usize,
-    pub buildings: usize,
-    pub episodes: u32,
-    pub steps: u32,
+    /// Always "updater".
+    pub bench: String,
+    /// Steps per episode of the observation stream.
+    #[serde(default)]
+    pub steps: Option<u32>,
+    #[serde(default)]
+    pub episodes: Option<u32>,
+    /// Buildings of the scene (occluding the sensor).
+    #[serde(default)]
+    pub buildings: Option<u32>,
+    /// Free text (`--note`): the machine, what else ran.
+    #[serde(default)]
+    pub note: Option<String>,
     pub rows: Vec<UpdaterRow>,
 }
 
-/// Update cost per step on a scene of 10 cars and 1 pedestrian driving through the junction
-/// (both buildings), observed by the evaluation sensor, one thread, for each updater of
-/// `kinds` (their models in `models`).
-pub fn updater(
-    map: &Arc<Map>,
+/// The observation stream of [`updater`]: `episodes` × `steps` observations of `base` by the
+/// evaluation sensor, the cars advancing along their routes at their speed (wrapping back to
+/// the window entry), the pedestrians walking their crossings.
+fn observation_stream(
+    map: &Map,
     params: &Params,
-    kinds: &[UpdaterKind],
-    models: &Path,
+    base: &Scene,
     steps: u32,
     episodes: u32,
-) -> Result<UpdaterReport> {
-    if steps == 0 || episodes == 0 {
-        return Err(Error::InvalidArgument(
-            "--steps and --episodes must be at least 1".into(),
-        ));
-    }
-    let mut base = crowded_scene(map)?;
-    base.pedestrians.truncate(1);
+) -> Result<Vec<Vec<sensing::Observation>>> {
     let mut sensor = Sensor::new(SensorSpec::EVALUATION)?;
-    // The observation stream: cars advance along their routes at their speed (wrapping back to
-    // the window entry), the pedestrian walks its crossing.
     let mut obs = Vec::new();
     for ep in 0..episodes {
         sensor.reset(u64::from(ep));
@@ -224,38 +331,161 @@ pub fn updater(
         }
         obs.push(stream);
     }
+    Ok(obs)
+}
+
+/// Update cost per step on a scene of `n` cars (for each `n` of `cars`, the first `n` of
+/// [`crowded_scene`]'s) and 1 pedestrian driving through the junction (both buildings),
+/// observed by the evaluation sensor, one thread, for each updater of `kinds` (their models
+/// in `models`). Every updater sees the same observations.
+pub fn updater(
+    map: &Arc<Map>,
+    params: &Params,
+    kinds: &[UpdaterKind],
+    models: &Path,
+    cars: &[usize],
+    steps: u32,
+    episodes: u32,
+) -> Result<UpdaterReport> {
+    if steps == 0 || episodes == 0 {
+        return Err(Error::InvalidArgument(
+            "--steps and --episodes must be at least 1".into(),
+        ));
+    }
+    if cars.is_empty() {
+        return Err(Error::InvalidArgument("--cars: no car count".into()));
+    }
+    let mut base = crowded_scene(map)?;
+    base.pedestrians.truncate(1);
+    let mut streams = Vec::new();
+    for &n in cars {
+        let mut scene = base.clone();
+        if n > scene.cars.len() {
+            return Err(Error::InvalidArgument(format!(
+                "--cars: {n} cars; the benchmark scene holds {}",
+                scene.cars.len()
+            )));
+        }
+        scene.cars.truncate(n);
+        streams.push((n, observation_stream(map, params, &scene, steps, episodes)?));
+    }
     let mut rows = Vec::new();
     for &k in kinds {
         let spec = UpdaterSpec::load(k, models)?;
         let mut upd = spec.build(&SensorSpec::EVALUATION)?;
-        let mut tracks = 0usize;
-        let start = Instant::now();
-        let cpu0 = cpu_seconds();
-        for (ep, stream) in obs.iter().enumerate() {
-            upd.reset(ep as u64);
-            for o in stream {
-                upd.update(map, std::hint::black_box(o));
-                tracks += upd.belief().car_tracks().len() + upd.belief().pedestrian_tracks().len();
+        for (n, obs) in &streams {
+            let mut tracks = 0usize;
+            let start = Instant::now();
+            let cpu0 = thread_cpu_seconds();
+            for (ep, stream) in obs.iter().enumerate() {
+                upd.reset(ep as u64);
+                for o in stream {
+                    upd.update(map, std::hint::black_box(o));
+                    tracks +=
+                        upd.belief().car_tracks().len() + upd.belief().pedestrian_tracks().len();
+                }
             }
+            let wall = start.elapsed().as_secs_f64();
+            let cpu = thread_cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
+            let calls = f64::from(steps) * f64::from(episodes);
+            rows.push(UpdaterRow {
+                updater: k.name().to_string(),
+                n_cars: *n as u32,
+                n_pedestrians: base.pedestrians.len() as u32,
+                update_us: ns(1e6 * wall / calls),
+                update_cpu_us: cpu.map(|c| ns(1e6 * c / calls)),
+                tracks_per_step: Some((tracks as f64 / calls * 1e3).round() / 1e3),
+            });
         }
-        let wall = start.elapsed().as_secs_f64();
-        let cpu = cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
-        let n = f64::from(steps) * f64::from(episodes);
-        rows.push(UpdaterRow {
-            updater: k.name().to_string(),
-            wall_us: 1e6 * wall / n,
-            cpu_us: cpu.map(|c| 1e6 * c / n),
-            tracks: tracks as f64 / n,
-        });
     }
     Ok(UpdaterReport {
-        cars: base.cars.len(),
-        pedestrians: base.pedestrians.len(),
-        buildings: base.obstacles.len(),
-        episodes,
-        steps,
+        bench: "updater".into(),
+        steps: Some(steps),
+        episodes: Some(episodes),
+        buildings: Some(base.obstacles.len() as u32),
+        note: None,
         rows,
     })
+}
+
+/// Reads a bench file of `kind` ("decision" or "updater"), as `flag` of `safeturn report`.
+fn read_bench<T: serde::de::DeserializeOwned>(path: &Path, kind: &str, flag: &str) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let not = |e: &dyn std::fmt::Display| {
+        Error::Other(format!(
+            "{} is not a `safeturn bench {kind}` file (docs/report.md, \"Bench JSON\"): {e}",
+            path.display()
+        ))
+    };
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| not(&e))?;
+    match value.get("bench").and_then(|b| b.as_str()) {
+        Some(b) if b == kind => {}
+        Some(b) => {
+            return Err(Error::Other(format!(
+                "{}: \"bench\" is \"{b}\"; {flag} reads a \"{kind}\" file (safeturn bench {kind} --json FILE)",
+                path.display()
+            )));
+        }
+        None => return Err(not(&"no \"bench\" field")),
+    }
+    serde_json::from_value(value).map_err(|e| not(&e))
+}
+
+/// A bench file's rows: some, with non-negative finite times, one per (name, cars).
+fn check_rows<'a>(
+    path: &Path,
+    rows: impl ExactSizeIterator<Item = (&'a str, u32, f64)>,
+) -> Result<()> {
+    if rows.len() == 0 {
+        return Err(Error::Other(format!(
+            "{}: no rows (\"rows\" is empty)",
+            path.display()
+        )));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for (i, (name, cars, t)) in rows.enumerate() {
+        if !t.is_finite() || t < 0.0 {
+            return Err(Error::Other(format!(
+                "{}: row {i} has the time {t}; times are non-negative microseconds",
+                path.display()
+            )));
+        }
+        if !seen.insert((name, cars)) {
+            return Err(Error::Other(format!(
+                "{}: row {i} repeats ({name}, {cars} cars); one row per (name, number of cars)",
+                path.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+impl DecisionReport {
+    /// Reads and checks a `bench decision --json` file (for `report --bench-decision`).
+    pub fn load(path: &Path) -> Result<Self> {
+        let b: Self = read_bench(path, "decision", "--bench-decision")?;
+        check_rows(
+            path,
+            b.rows
+                .iter()
+                .map(|r| (r.policy.as_str(), r.n_cars, r.decision_us)),
+        )?;
+        Ok(b)
+    }
+}
+
+impl UpdaterReport {
+    /// Reads and checks a `bench updater --json` file (for `report --bench-updater`).
+    pub fn load(path: &Path) -> Result<Self> {
+        let b: Self = read_bench(path, "updater", "--bench-updater")?;
+        check_rows(
+            path,
+            b.rows
+                .iter()
+                .map(|r| (r.updater.as_str(), r.n_cars, r.update_us)),
+        )?;
+        Ok(b)
+    }
 }
 
 /// One sensor configuration of [`sensor`].
@@ -633,6 +863,33 @@ pub fn crowded_scene(map: &Map) -> Result<Scene> {
             building(map, Side::East, 25.0)?,
         ],
     })
+}
+
+/// CPU time of this thread in seconds, to the nanosecond (`clock_gettime` with
+/// `CLOCK_THREAD_CPUTIME_ID` on Linux); elsewhere the process's ([`cpu_seconds`]).
+pub fn thread_cpu_seconds() -> Option<f64> {
+    #[cfg(all(target_os = "linux", target_pointer_width = "64"))]
+    {
+        #[repr(C)]
+        struct Timespec {
+            tv_sec: i64,
+            tv_nsec: i64,
+        }
+        unsafe extern "C" {
+            fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+        }
+        const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+        let mut ts = Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime writes one timespec (two 64-bit fields on 64-bit Linux) to a
+        // valid pointer and reads nothing else.
+        if unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+            return Some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9);
+        }
+    }
+    cpu_seconds()
 }
 
 /// CPU time (user + system) of this process from /proc/self/stat, if available: the

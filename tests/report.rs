@@ -7,7 +7,8 @@ use std::process::Command;
 
 use safeturn::checker::validate::{Sample, calibration};
 use safeturn::eval::EvalRecord;
-use safeturn::report::{self, Args, DecisionBench, Inputs, UpdaterBench, paper};
+use safeturn::bench::{DecisionReport, UpdaterReport};
+use safeturn::report::{self, Args, Inputs, paper};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -279,7 +280,7 @@ fn the_numbers_in_the_tables_equal_the_json() {
     }
 
     // The benchmarks, exactly.
-    let dec = DecisionBench::load(&fixture("bench-decision.json")).unwrap();
+    let dec = DecisionReport::load(&fixture("bench-decision.json")).unwrap();
     let rows = html_rows(&html, "bench-decision");
     assert_eq!(rows.len(), dec.rows.len());
     for (row, r) in rows.iter().zip(&dec.rows) {
@@ -290,7 +291,7 @@ fn the_numbers_in_the_tables_equal_the_json() {
         assert_eq!(row[5].parse::<f64>().ok(), r.median_us);
         assert_eq!(row[6].parse::<f64>().ok(), r.p99_us);
     }
-    let upd = UpdaterBench::load(&fixture("bench-updater.json")).unwrap();
+    let upd = UpdaterReport::load(&fixture("bench-updater.json")).unwrap();
     let rows = html_rows(&html, "bench-updater");
     assert_eq!(rows.len(), upd.rows.len());
     for (row, r) in rows.iter().zip(&upd.rows) {

@@ -27,13 +27,15 @@ pub struct BenchCmd {
 #[derive(Subcommand)]
 pub enum BenchCommand {
     /// Decision time of one policy call (decomposition, P_S lookups, Q evaluations) with 1 to
-    /// 10 cars and one pedestrian, one thread (the paper's Fig. 6).
+    /// 10 cars and one pedestrian, one thread (the paper's Fig. 6): over all calls, and over
+    /// the calls that decide (the held ones excluded).
     Decision(DecisionCmd),
     /// Mirror simulator throughput with the rule-based ego: episodes/s and entity-steps/s.
     Mirror(MirrorCmd),
     /// SUMO: bare libsumo stepping vs the full controller loop, measured in one run.
     Sumo(SumoCmd),
-    /// Belief update cost per step with 10 cars and 1 pedestrian, for each updater.
+    /// Belief update cost per step with 1 to 10 cars and 1 pedestrian, for each updater (the
+    /// paper's Fig. 6).
     Updater(UpdaterCmd),
     /// Sensor cost per call on a crowded scene (10 cars, 10 pedestrians, two buildings).
     Sensor(SensorCmd),
@@ -61,9 +63,16 @@ pub struct DecisionCmd {
     /// Comma-separated policies to time.
     #[arg(long, default_value = "safe-rl,rl")]
     pub policy: String,
-    /// Also write the report as JSON to FILE (e.g. for the paper's Fig. 6).
+    /// Comma-separated numbers of cars (1 to 10) of the scenes.
+    #[arg(long, default_value = "1,2,3,4,5,6,7,8,9,10")]
+    pub cars: String,
+    /// Also write the report as JSON to FILE, the file `safeturn report --bench-decision`
+    /// reads (docs/report.md, "Bench JSON").
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Free text for the JSON's "note" (the machine, what else ran), quoted under Fig. 6.
+    #[arg(long, value_name = "TEXT", requires = "json")]
+    pub note: Option<String>,
     #[command(flatten)]
     pub map: MapArgs,
     #[command(flatten)]
@@ -73,9 +82,11 @@ impl DecisionCmd {
     /// Times the policies and prints (and writes) the report.
     pub fn run(self, params: &Params) -> Result<()> {
         let policies = PolicyKind::parse_list(&self.policy)?;
+        let cars = bench::parse_cars(&self.cars)?;
         let map = self.map.load(params)?;
         let ctx = self.table.context(&map, params, &policies)?;
-        let r = bench::decision(&map, params, &policies, &ctx, self.calls)?;
+        let mut r = bench::decision(&map, params, &policies, &ctx, &cars, self.calls)?;
+        r.note = self.note;
         print_decision(&r);
         write_json(self.json.as_deref(), &r)
     }
@@ -131,14 +142,21 @@ pub struct UpdaterCmd {
     pub updater: String,
     #[arg(long, default_value_os_t = default_models())]
     pub models: PathBuf,
+    /// Comma-separated numbers of cars (1 to 10) of the scenes.
+    #[arg(long, default_value = "1,2,4,6,8,10")]
+    pub cars: String,
     /// Steps per episode of the benchmark.
     #[arg(long, default_value_t = 200)]
     pub steps: u32,
     #[arg(long, default_value_t = 5)]
     pub episodes: u32,
-    /// Also write the report as JSON to FILE (e.g. for the paper's Fig. 6).
+    /// Also write the report as JSON to FILE, the file `safeturn report --bench-updater`
+    /// reads (docs/report.md, "Bench JSON").
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+    /// Free text for the JSON's "note" (the machine, what else ran), quoted under Fig. 6.
+    #[arg(long, value_name = "TEXT", requires = "json")]
+    pub note: Option<String>,
     #[command(flatten)]
     pub map: MapArgs,
 }
@@ -147,14 +165,17 @@ impl UpdaterCmd {
     pub fn run(self, params: &Params) -> Result<()> {
         let map = Arc::new(self.map.load(params)?);
         let kinds = UpdaterKind::parse_list(&self.updater)?;
-        let r = bench::updater(
+        let cars = bench::parse_cars(&self.cars)?;
+        let mut r = bench::updater(
             &map,
             params,
             &kinds,
             &self.models,
+            &cars,
             self.steps,
             self.episodes,
         )?;
+        r.note = self.note;
         print_updater(&r);
         write_json(self.json.as_deref(), &r)
     }
@@ -194,42 +215,69 @@ fn print_network(n: &NetworkReport) {
     );
 }
 
+/// An optional count as the tables print it.
+fn count(x: Option<impl std::fmt::Display>) -> String {
+    x.map_or("?".to_string(), |v| v.to_string())
+}
+
 fn print_decision(r: &DecisionReport) {
-    print_network(&r.network);
+    if let Some(n) = &r.network {
+        print_network(n);
+    }
     println!(
         "decision time per policy call (decomposition, P_S lookups, Q evaluations), 1 thread, {} calls each",
-        r.calls
+        count(r.calls)
     );
     println!(
-        "{:<16} {:>5} {:>5} {:>6} {:>12} {:>12} {:>10}",
-        "policy", "cars", "peds", "pairs", "mean µs", "median µs", "p99 µs"
+        "{:<16} {:>5} {:>5} {:>6} {:>12} {:>12} {:>10} {:>10} {:>14}",
+        "policy", "cars", "peds", "pairs", "mean µs", "median µs", "p99 µs", "decisions", "µs/decision"
     );
+    let f = |x: Option<f64>, prec: usize| x.map_or("?".to_string(), |v| format!("{v:.prec$}"));
     for row in &r.rows {
         println!(
-            "{:<16} {:>5} {:>5} {:>6} {:>12.2} {:>12.2} {:>10.1}",
+            "{:<16} {:>5} {:>5} {:>6} {:>12} {:>12} {:>10} {:>10} {:>14.2}",
             row.policy,
-            row.cars,
-            row.pedestrians,
-            row.pairs,
-            row.mean_us,
-            row.median_us,
-            row.p99_us
+            row.n_cars,
+            row.n_pedestrians,
+            count(row.pairs),
+            f(row.call_us, 2),
+            f(row.call_median_us, 2),
+            f(row.call_p99_us, 1),
+            count(row.decisions),
+            row.decision_us
         );
     }
 }
 
 fn print_updater(r: &UpdaterReport) {
+    // The car and pedestrian counts, in the order of the rows.
+    let distinct = |f: fn(&safeturn::bench::UpdaterRow) -> u32| {
+        let mut v: Vec<String> = Vec::new();
+        for x in r.rows.iter().map(f).map(|n| n.to_string()) {
+            if !v.contains(&x) {
+                v.push(x);
+            }
+        }
+        v.join(",")
+    };
     println!(
         "belief update cost per step, {} cars + {} pedestrian, {} buildings, evaluation sensor, {} episodes x {} steps, 1 thread",
-        r.cars, r.pedestrians, r.buildings, r.episodes, r.steps
+        distinct(|x| x.n_cars),
+        distinct(|x| x.n_pedestrians),
+        count(r.buildings),
+        count(r.episodes),
+        count(r.steps)
     );
     for row in &r.rows {
         println!(
-            "  {:<10} {:>9.1} µs/step wall, {} µs/step CPU  ({:.1} tracks/step on average)",
+            "  {:<10} {:>3} cars {:>9.1} µs/step wall, {} µs/step CPU  ({} tracks/step on average)",
             row.updater,
-            row.wall_us,
-            row.cpu_us.map_or("?".to_string(), |c| format!("{c:.1}")),
-            row.tracks
+            row.n_cars,
+            row.update_us,
+            row.update_cpu_us
+                .map_or("?".to_string(), |c| format!("{c:.1}")),
+            row.tracks_per_step
+                .map_or("?".to_string(), |t| format!("{t:.1}"))
         );
     }
 }

@@ -27,6 +27,11 @@ pub trait Policy: Send {
     fn reset(&mut self, _seed: u64) {}
     /// Index into `params.ego_actions`.
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize;
+    /// Whether the last call to [`Policy::act`] decided (computed an action), rather than
+    /// returning a held one; policies that do not hold decide at every call.
+    fn decided(&self) -> bool {
+        true
+    }
 }
 
 /// The paper's rule-based baseline: the same time-to-collision, priority and IDM rules the
@@ -123,6 +128,7 @@ pub struct Hold {
     left: u32,
     action: usize,
     strikes: u32,
+    decided: bool,
 }
 
 impl Hold {
@@ -132,6 +138,7 @@ impl Hold {
             left: 0,
             action: 0,
             strikes: 0,
+            decided: false,
         }
     }
 
@@ -164,8 +171,14 @@ impl Hold {
         self.strikes >= needed
     }
 
+    /// Whether the last [`Hold::next`] decided anew (rather than returning the held action).
+    pub fn decided(&self) -> bool {
+        self.decided
+    }
+
     /// The held action, or a new decision when the hold is over.
     pub fn next(&mut self, decide: impl FnOnce() -> usize) -> usize {
+        self.decided = self.left == 0;
         if self.left == 0 {
             self.strikes = 0;
             self.action = decide();

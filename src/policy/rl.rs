@@ -232,4 +232,8 @@ impl Policy for DecomposedQ {
         self.hold = hold;
         a
     }
+
+    fn decided(&self) -> bool {
+        self.hold.decided()
+    }
 }

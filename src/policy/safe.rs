@@ -99,4 +99,8 @@ impl Policy for SafeRuleBased {
         self.hold = hold;
         a
     }
+
+    fn decided(&self) -> bool {
+        self.hold.decided()
+    }
 }

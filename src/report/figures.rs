@@ -8,7 +8,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::bench::{DecisionBench, UpdaterBench};
+use crate::bench::{DecisionReport, UpdaterReport};
 use super::paper::{self, FIG6_DECISION, FIG6_UPDATE, PaperTiming};
 use crate::error::Result;
 use crate::eval::EvalRecord;
@@ -470,7 +470,7 @@ fn timing_panel<DB: DrawingBackend>(
     chart
         .configure_mesh()
         .x_desc("number of cars (one pedestrian)")
-        .y_desc("time per call (log scale)")
+        .y_desc("time (log scale)")
         .x_labels(max_cars as usize)
         .x_label_formatter(&|x| format!("{x:.0}"))
         .y_label_formatter(&|y| duration_label(*y))
@@ -546,8 +546,8 @@ fn paper_line(t: &PaperTiming) -> Line {
 
 fn draw_fig6<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
-    decision: Option<&DecisionBench>,
-    updater: Option<&UpdaterBench>,
+    decision: Option<&DecisionReport>,
+    updater: Option<&UpdaterReport>,
 ) -> Result<()> {
     let rest = split_title(
         root,
@@ -567,7 +567,7 @@ fn draw_fig6<DB: DrawingBackend>(
                     .collect();
                 pts.sort_by(|a, b| a.0.total_cmp(&b.0));
                 (
-                    format!("ours: {k} (mean)"),
+                    format!("ours: {k}"),
                     PALETTE[rank(order, k).min(PALETTE.len() - 1)],
                     pts,
                     false,
@@ -585,7 +585,7 @@ fn draw_fig6<DB: DrawingBackend>(
             &POLICIES,
         ));
     }
-    timing_panel(&panels[0], "decision: one policy call", &left)?;
+    timing_panel(&panels[0], "decision: one policy call that decides", &left)?;
     let mut right = vec![paper_line(&FIG6_UPDATE)];
     if let Some(u) = updater {
         right.extend(group(
@@ -601,8 +601,8 @@ fn draw_fig6<DB: DrawingBackend>(
 
 /// Fig. 6 into `stem.svg` and `stem.png`.
 pub(super) fn fig6(
-    decision: Option<&DecisionBench>,
-    updater: Option<&UpdaterBench>,
+    decision: Option<&DecisionReport>,
+    updater: Option<&UpdaterReport>,
     stem: &Path,
 ) -> Result<Vec<PathBuf>> {
     register();

@@ -15,7 +15,6 @@
 //! precision of `safeturn table`); nothing is typed. The outputs depend only on the inputs
 //! (no time stamps), so the committed report is what the command writes.
 
-pub mod bench;
 mod figures;
 pub mod paper;
 mod render;
@@ -27,7 +26,7 @@ use crate::checker::validate::CalibrationRow;
 use crate::error::{Error, Result};
 use crate::eval::EvalRecord;
 
-pub use bench::{DecisionBench, DecisionRow, UpdaterBench, UpdaterRow};
+pub use crate::bench::{DecisionReport, UpdaterReport};
 
 /// The command line of `safeturn report`.
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -108,8 +107,8 @@ pub enum Calibration {
 #[derive(Debug, Clone)]
 pub struct Inputs {
     pub evals: Vec<EvalFile>,
-    pub decision: Option<(PathBuf, DecisionBench)>,
-    pub updater: Option<(PathBuf, UpdaterBench)>,
+    pub decision: Option<(PathBuf, DecisionReport)>,
+    pub updater: Option<(PathBuf, UpdaterReport)>,
     pub calibration: Option<Calibration>,
 }
 
@@ -232,11 +231,11 @@ impl Inputs {
             }
         }
         let decision = match &args.bench_decision {
-            Some(p) => Some((p.clone(), DecisionBench::load(p)?)),
+            Some(p) => Some((p.clone(), DecisionReport::load(p)?)),
             None => None,
         };
         let updater = match &args.bench_updater {
-            Some(p) => Some((p.clone(), UpdaterBench::load(p)?)),
+            Some(p) => Some((p.clone(), UpdaterReport::load(p)?)),
             None => None,
         };
         let calibration = args

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use super::figures::{Grid, Series, world_title};
 use super::paper;
-use super::{Calibration, Inputs};
+use super::{Calibration, DecisionReport, Inputs, UpdaterReport};
 use crate::eval::{self, EvalRecord, TABLE_HEADERS};
 
 /// The figure files written, SVG then PNG each.
@@ -132,7 +132,7 @@ fn paper_cells(scenario: &str, s: Series) -> (String, String, String) {
     )
 }
 
-fn decision_table(path: &Path, b: &super::DecisionBench) -> Table {
+fn decision_table(path: &Path, b: &DecisionReport) -> Table {
     Table {
         id: "bench-decision".into(),
         source: path.display().to_string(),
@@ -141,9 +141,11 @@ fn decision_table(path: &Path, b: &super::DecisionBench) -> Table {
             "cars",
             "pedestrians",
             "pairs",
-            "mean µs",
+            "µs per decision",
             "median µs",
             "p99 µs",
+            "decisions",
+            "µs per call (held included)",
         ]
         .map(String::from)
         .to_vec(),
@@ -159,13 +161,15 @@ fn decision_table(path: &Path, b: &super::DecisionBench) -> Table {
                     r.decision_us.to_string(),
                     opt(r.median_us),
                     opt(r.p99_us),
+                    r.decisions.map_or(DASH.into(), |d| d.to_string()),
+                    opt(r.call_us),
                 ]
             })
             .collect(),
     }
 }
 
-fn updater_table(path: &Path, b: &super::UpdaterBench) -> Table {
+fn updater_table(path: &Path, b: &UpdaterReport) -> Table {
     Table {
         id: "bench-updater".into(),
         source: path.display().to_string(),
@@ -173,8 +177,8 @@ fn updater_table(path: &Path, b: &super::UpdaterBench) -> Table {
             "updater",
             "cars",
             "pedestrians",
-            "wall µs",
-            "CPU µs",
+            "µs per update (wall)",
+            "µs per update (CPU)",
             "tracks per step",
         ]
         .map(String::from)
@@ -314,17 +318,28 @@ const FIG7_NOTE: &str = "Steps count every episode, timeouts at 400 steps (<code
 
 fn fig6_note(inputs: &Inputs) -> String {
     let mut s = String::from(
-        "Mean time per call, one thread. The paper's curves (Julia, its machine) are in milliseconds; here all in microseconds on a log scale.",
+        "One thread. Left: the mean time of a policy call that decides, i.e. computes a new action (scene decomposition, P_S lookups, Q evaluations).",
     );
     if let Some((_, d)) = &inputs.decision {
-        let held = d.rows.iter().any(|r| {
-            r.median_us
-                .is_some_and(|m| m < 0.5 * r.decision_us && r.decision_us > 0.0)
-        });
-        if held {
-            s += " Policies that hold a decision over several 0.1 s steps compute a new one only when the hold ends, so their mean is over held and fresh calls (a median far below the mean is a held call; see the p99 column).";
+        // Policies whose calls do not all decide: they hold a decision over several steps.
+        let mut held: Vec<String> = Vec::new();
+        for r in &d.rows {
+            let (Some(n), Some(calls)) = (r.decisions, d.calls) else {
+                continue;
+            };
+            let first = !held.iter().any(|h| h.starts_with(&format!("{} ", r.policy)));
+            if n < calls && first {
+                held.push(format!("{} {n} of {calls} calls", r.policy));
+            }
+        }
+        if !held.is_empty() {
+            s += &format!(
+                " The masked policies and RL hold each decision for several 0.1 s steps and return the held action in the calls between, at next to no cost; those calls are left out of the plotted time (decisions per configuration: {}; the table gives the mean over all calls too).",
+                held.join(", ")
+            );
         }
     }
+    s += " Right: the mean wall time of one belief update (one 0.1 s step of observations).";
     if let Some((_, u)) = &inputs.updater {
         let mut cars: Vec<u32> = u.rows.iter().map(|r| r.n_cars).collect();
         cars.sort();
@@ -336,6 +351,7 @@ fn fig6_note(inputs: &Inputs) -> String {
             );
         }
     }
+    s += " The paper's curves (Julia, its machine) are in milliseconds; here all times are on one log scale.";
     for (what, note) in [
         (
             "decision",
