@@ -83,7 +83,7 @@ pub struct DecisionReport {
     #[serde(default)]
     pub calls: Option<u64>,
     /// Free text (`--note`): the machine, what else ran.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
     #[serde(default)]
     pub network: Option<NetworkReport>,
@@ -284,7 +284,7 @@ pub struct UpdaterReport {
     #[serde(default)]
     pub buildings: Option<u32>,
     /// Free text (`--note`): the machine, what else ran.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub note: Option<String>,
     pub rows: Vec<UpdaterRow>,
 }
@@ -373,6 +373,11 @@ pub fn updater(
     for &k in kinds {
         let spec = UpdaterSpec::load(k, models)?;
         let mut upd = spec.build(&SensorSpec::EVALUATION)?;
+        // One unmeasured episode first, so the first car count does not pay the warm-up.
+        upd.reset(0);
+        for o in &streams[0].1[0] {
+            upd.update(map, std::hint::black_box(o));
+        }
         for (n, obs) in &streams {
             let mut tracks = 0usize;
             let start = Instant::now();

@@ -434,6 +434,15 @@ fn bad_input_is_an_error_naming_the_file() {
         e.contains(&p.display().to_string()) && e.contains("not a `safeturn bench updater` file"),
         "{e}"
     );
+    let p = write(
+        "bench3.json",
+        "{\"bench\": \"updater\", \"rows\": [{\"updater\": \"particle\", \"n_cars\": 2, \"n_pedestrians\": 1, \"update_us\": 1.0}, {\"updater\": \"particle\", \"n_cars\": 2, \"n_pedestrians\": 1, \"update_us\": 2.0}]}",
+    );
+    let e = load_err(&with_bench(None, Some(p.clone())));
+    assert!(
+        e.contains(&p.display().to_string()) && e.contains("repeats (particle, 2 cars)"),
+        "{e}"
+    );
     let p = dir.path().join("no-such-bench.json");
     let e = load_err(&with_bench(None, Some(p.clone())));
     assert!(e.contains(&p.display().to_string()), "{e}");
@@ -493,6 +502,94 @@ fn the_command_line_reports_bad_input_without_panicking() {
     );
     assert!(dir.path().join("out/index.html").exists());
     assert!(dir.path().join("out/fig7.png").exists());
+}
+
+#[test]
+fn the_benches_write_what_the_report_reads() {
+    // One schema: `bench decision --json` and `bench updater --json` are read back by the
+    // report as they are, and its bench tables carry their numbers.
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_safeturn"))
+            .args(args)
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    run(&[
+        "bench",
+        "decision",
+        "--policy",
+        "rule-based",
+        "--cars",
+        "1,3",
+        "--calls",
+        "20",
+        "--json",
+        "d.json",
+        "--note",
+        "test",
+    ]);
+    run(&[
+        "bench",
+        "updater",
+        "--updater",
+        "previous,particle",
+        "--cars",
+        "2,5",
+        "--steps",
+        "5",
+        "--episodes",
+        "1",
+        "--json",
+        "u.json",
+    ]);
+    let dec = DecisionReport::load(&dir.path().join("d.json")).unwrap();
+    let upd = UpdaterReport::load(&dir.path().join("u.json")).unwrap();
+    assert_eq!(dec.bench, "decision");
+    assert_eq!(dec.note.as_deref(), Some("test"));
+    let cars: Vec<u32> = dec.rows.iter().map(|r| r.n_cars).collect();
+    assert_eq!(cars, [1, 3]);
+    for r in &dec.rows {
+        // The rule-based ego holds nothing: every call decides.
+        assert_eq!(r.decisions, Some(20), "{r:?}");
+        assert!(r.decision_us > 0.0 && r.call_us.is_some(), "{r:?}");
+    }
+    let keys: Vec<(&str, u32)> = upd
+        .rows
+        .iter()
+        .map(|r| (r.updater.as_str(), r.n_cars))
+        .collect();
+    assert_eq!(
+        keys,
+        [("previous", 2), ("previous", 5), ("particle", 2), ("particle", 5)]
+    );
+    let a = Args {
+        bench_decision: Some(dir.path().join("d.json")),
+        bench_updater: Some(dir.path().join("u.json")),
+        calibration: None,
+        ..args(&dir.path().join("out"))
+    };
+    let w = build(&a);
+    let html = std::fs::read_to_string(&w.html).unwrap();
+    let rows = html_rows(&html, "bench-decision");
+    assert_eq!(rows.len(), dec.rows.len());
+    for (row, r) in rows.iter().zip(&dec.rows) {
+        assert_eq!(row[4].parse::<f64>().unwrap(), r.decision_us);
+        assert_eq!(row[7], r.decisions.unwrap().to_string());
+    }
+    let rows = html_rows(&html, "bench-updater");
+    assert_eq!(rows.len(), upd.rows.len());
+    for (row, r) in rows.iter().zip(&upd.rows) {
+        assert_eq!(row[3].parse::<f64>().unwrap(), r.update_us);
+    }
+    assert!(html.contains("Bench decision: test."), "the note is quoted");
 }
 
 /// The command that wrote docs/report/ (docs/report.md).
