@@ -5,9 +5,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use safeturn::bench::{DecisionReport, UpdaterReport};
 use safeturn::checker::validate::{Sample, calibration};
 use safeturn::eval::EvalRecord;
-use safeturn::bench::{DecisionReport, UpdaterReport};
 use safeturn::report::{self, Args, Inputs, paper};
 
 fn fixture(name: &str) -> PathBuf {
@@ -24,6 +24,7 @@ fn args(out: &Path) -> Args {
         bench_updater: Some(fixture("bench-updater.json")),
         calibration: Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/ps_calibration")),
         out: out.to_path_buf(),
+        readme: None,
     }
 }
 
@@ -568,7 +569,12 @@ fn the_benches_write_what_the_report_reads() {
         .collect();
     assert_eq!(
         keys,
-        [("previous", 2), ("previous", 5), ("particle", 2), ("particle", 5)]
+        [
+            ("previous", 2),
+            ("previous", 5),
+            ("particle", 2),
+            ("particle", 5)
+        ]
     );
     let a = Args {
         bench_decision: Some(dir.path().join("d.json")),
@@ -603,8 +609,9 @@ fn committed_args() -> Args {
         ],
         bench_decision: Some(p("docs/bench-decision.json")),
         bench_updater: Some(p("docs/bench-updater.json")),
-        calibration: Some(p("docs/ps_calibration")),
+        calibration: Some(p("docs/ps_calibration.json")),
         out: p("docs/report"),
+        readme: Some(p("README.md")),
     }
 }
 
@@ -632,4 +639,72 @@ fn the_committed_report_is_what_the_command_writes() {
             a.command_line()
         );
     }
+    // The README's result tables are the command's regions, as committed.
+    let readme = root.join("README.md");
+    let text = std::fs::read_to_string(&readme).unwrap();
+    let fresh = report::readme::rewrite(&text, Path::new("README.md")).unwrap();
+    if fresh != text {
+        let line = text
+            .lines()
+            .zip(fresh.lines())
+            .position(|(a, b)| a != b)
+            .unwrap_or(0);
+        panic!(
+            "README.md's report regions are stale from line {}: run `{}`\n  committed: {:?}\n  fresh:     {:?}",
+            line + 1,
+            a.command_line(),
+            text.lines().nth(line),
+            fresh.lines().nth(line)
+        );
+    }
+    assert!(
+        text.matches("<!-- report:begin ").count() >= 6,
+        "the README's result tables are generated regions"
+    );
+}
+
+#[test]
+fn readme_regions_are_rewritten_and_bad_markers_are_errors() {
+    let mirror = fixture("mirror.json");
+    let m = mirror.display();
+    let text = format!(
+        "# Title\n\nprose kept\n<!-- report:begin table {m} -->\n```\nold numbers\n```\n<!-- report:end -->\nmore prose\n<!-- report:begin compare-worlds {m} {} -->\n<!-- report:end -->\n",
+        fixture("sumo.json").display()
+    );
+    let f = Path::new("R.md");
+    let out = report::readme::rewrite(&text, f).unwrap();
+    let recs = records(&mirror);
+    assert!(out.starts_with("# Title\n\nprose kept\n<!-- report:begin table "));
+    assert!(out.contains(&format!(
+        "-->\n```\n{}```\n<!-- report:end -->\nmore prose\n",
+        safeturn::eval::format_table(&recs)
+    )));
+    assert!(!out.contains("old numbers"));
+    let mut both = recs.clone();
+    both.extend(records(&fixture("sumo.json")));
+    assert!(out.ends_with(&format!(
+        "```\n{}```\n<!-- report:end -->\n",
+        safeturn::eval::format_world_comparison(&both)
+    )));
+    // Rewriting again changes nothing.
+    assert_eq!(report::readme::rewrite(&out, f).unwrap(), out);
+    let err = |t: &str| match report::readme::rewrite(t, f) {
+        Ok(_) => panic!("accepted {t:?}"),
+        Err(e) => e.to_string(),
+    };
+    let e = err("no regions\n");
+    assert!(
+        e.contains("R.md") && e.contains("no `<!-- report:begin"),
+        "{e}"
+    );
+    let e = err(&format!("<!-- report:begin table {m} -->\n"));
+    assert!(e.contains("R.md:1") && e.contains("not closed"), "{e}");
+    let e = err("x\n<!-- report:end -->\n");
+    assert!(e.contains("R.md:2") && e.contains("without"), "{e}");
+    let e = err("<!-- report:begin chart a.json -->\n<!-- report:end -->\n");
+    assert!(e.contains("unknown kind `chart`"), "{e}");
+    let e = err("<!-- report:begin table -->\n<!-- report:end -->\n");
+    assert!(e.contains("names no file"), "{e}");
+    let e = err("<!-- report:begin table /no/such.json -->\n<!-- report:end -->\n");
+    assert!(e.contains("/no/such.json"), "{e}");
 }

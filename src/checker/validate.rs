@@ -223,6 +223,36 @@ pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
         .collect()
 }
 
+/// The calibration rows as `safeturn check --validate` prints them: a header and one line per
+/// bin.
+pub fn format_rows(rows: &[CalibrationRow]) -> String {
+    let mut s = format!(
+        "{:>15} {:>7} {:>12} {:>18} {:>12} {:>10} {:>11}\n",
+        "predicted P_S",
+        "states",
+        "mean P_S",
+        "success ± se",
+        "collisions",
+        "timeouts",
+        "calibrated"
+    );
+    for r in rows {
+        s += &format!(
+            "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4} {:>12.4} {:>10.4} {:>11}\n",
+            r.lo,
+            r.hi,
+            r.states,
+            r.predicted_mean,
+            r.empirical,
+            r.empirical_se,
+            r.collision_rate,
+            r.timeout_rate,
+            if r.calibrated() { "yes" } else { "NO" }
+        );
+    }
+    s
+}
+
 /// The reliability plot: observed success (± 2 se) against predicted P_S per bin, with the
 /// collision and timeout shares, as SVG and PNG beside `stem`.
 pub fn reliability_plot(
@@ -299,9 +329,69 @@ pub fn reliability_plot(
             .map_err(perr)?
             .label("timeout (no goal in 300 s)")
             .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, orange.filled()));
+        // The legend goes in the first corner or side where it hides no marker, error bar or
+        // the diagonal (its box measured with the legend's font, plotters' default).
+        let plot = chart.plotting_area();
+        let base = plot.get_base_pixel();
+        let (w, h) = plot.dim_in_pixel();
+        let (w, h) = (w as i32, h as i32);
+        let font = TextStyle::from(("sans-serif", 12).into_font());
+        let labels = [
+            "perfect calibration",
+            "goal reached (± 2 se)",
+            "collision",
+            "timeout (no goal in 300 s)",
+        ];
+        let mut text_w = 0;
+        for l in labels {
+            text_w = text_w.max(root.estimate_text_size(l, &font).map_err(perr)?.0 as i32);
+        }
+        // plotters' box: 30 px of legend area and 10 px margins around the lines of text.
+        let (bw, bh) = (text_w + 50, labels.len() as i32 * 16 + 20);
+        let px = |x: f64, y: f64| {
+            let (a, b) = chart.backend_coord(&(x, y));
+            (a - base.0, b - base.1)
+        };
+        let mut marks: Vec<(i32, i32)> = Vec::new();
+        for r in &used {
+            for y in [r.collision_rate, r.timeout_rate] {
+                marks.push(px(r.predicted_mean, y));
+            }
+            let (a, b) = (
+                (r.empirical - 2.0 * r.empirical_se).max(0.0),
+                (r.empirical + 2.0 * r.empirical_se).min(1.0),
+            );
+            for k in 0..=8 {
+                marks.push(px(r.predicted_mean, a + (b - a) * f64::from(k) / 8.0));
+            }
+        }
+        for k in 0..=100 {
+            let x = lo + (1.0 - lo) * f64::from(k) / 100.0;
+            marks.push(px(x, x));
+        }
+        let m = 5;
+        let (right, bottom) = (w - bw - m, h - bh - m);
+        let spots = [
+            (m, m),
+            (right, bottom),
+            (right, (h - bh) / 2),
+            (m, (h - bh) / 2),
+            ((w - bw) / 2, m),
+            ((w - bw) / 2, bottom),
+            (m, bottom),
+            (right, m),
+        ];
+        let pad = 6;
+        let free = |&(x0, y0): &(i32, i32)| {
+            !marks.iter().any(|&(x, y)| {
+                x >= x0 - pad && x <= x0 + bw + pad && y >= y0 - pad && y <= y0 + bh + pad
+            })
+        };
+        let (x0, y0) = spots.iter().copied().find(free).unwrap_or(spots[0]);
+        let position = SeriesLabelPosition::Coordinate(x0, y0);
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
+            .position(position)
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK.mix(0.3))
             .draw()

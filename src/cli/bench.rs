@@ -230,7 +230,15 @@ fn print_decision(r: &DecisionReport) {
     );
     println!(
         "{:<16} {:>5} {:>5} {:>6} {:>12} {:>12} {:>10} {:>10} {:>14}",
-        "policy", "cars", "peds", "pairs", "mean µs", "median µs", "p99 µs", "decisions", "µs/decision"
+        "policy",
+        "cars",
+        "peds",
+        "pairs",
+        "mean µs",
+        "median µs",
+        "p99 µs",
+        "decisions",
+        "µs/decision"
     );
     let f = |x: Option<f64>, prec: usize| x.map_or("?".to_string(), |v| format!("{v:.prec$}"));
     for row in &r.rows {

@@ -33,7 +33,8 @@ pub struct CheckCmd {
     /// Episodes per sampled state for --validate.
     #[arg(long, default_value_t = 20)]
     pub validate_episodes: u32,
-    /// With --validate: write the reliability plot to FILE.svg and FILE.png.
+    /// With --validate: write the reliability plot to FILE.svg and FILE.png, and its rows to
+    /// FILE.json (what `safeturn report --calibration FILE.json` redraws).
     #[arg(long, requires = "validate")]
     pub validate_plot: Option<PathBuf>,
     #[command(flatten)]
@@ -73,6 +74,9 @@ impl CheckCmd {
                 for f in validate::reliability_plot(&v.rows, stem)? {
                     println!("plot: {}", f.display());
                 }
+                let rows = stem.with_extension("json");
+                safeturn::io::write_json_atomic(&rows, &v.rows)?;
+                println!("rows: {}", rows.display());
             }
             return Ok(());
         }
@@ -143,30 +147,7 @@ fn print_validation(v: &Validation) {
         "Monte Carlo validation: {} sampled canonical states x {} mirror episodes, safest policy, horizon 300 s ({:.1} s)",
         v.states, v.episodes, v.seconds
     );
-    println!(
-        "{:>15} {:>7} {:>12} {:>18} {:>12} {:>10} {:>11}",
-        "predicted P_S",
-        "states",
-        "mean P_S",
-        "success ± se",
-        "collisions",
-        "timeouts",
-        "calibrated"
-    );
-    for r in &v.rows {
-        println!(
-            "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4} {:>12.4} {:>10.4} {:>11}",
-            r.lo,
-            r.hi,
-            r.states,
-            r.predicted_mean,
-            r.empirical,
-            r.empirical_se,
-            r.collision_rate,
-            r.timeout_rate,
-            if r.calibrated() { "yes" } else { "NO" }
-        );
-    }
+    print!("{}", validate::format_rows(&v.rows));
 }
 
 fn print_check_stats(s: &SolveStats) {

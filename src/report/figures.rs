@@ -8,8 +8,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use crate::bench::{DecisionReport, UpdaterReport};
 use super::paper::{self, FIG6_DECISION, FIG6_UPDATE, PaperTiming};
+use crate::bench::{DecisionReport, UpdaterReport};
 use crate::error::Result;
 use crate::eval::EvalRecord;
 use crate::fidelity::plot::{both, perr, register};

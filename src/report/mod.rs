@@ -17,6 +17,7 @@
 
 mod figures;
 pub mod paper;
+pub mod readme;
 mod render;
 
 use std::collections::BTreeMap;
@@ -51,6 +52,10 @@ pub struct Args {
     /// Output directory.
     #[arg(long, default_value = "docs/report")]
     pub out: PathBuf,
+    /// Also rewrite the generated regions of this markdown file (the README's result tables,
+    /// between `<!-- report:begin KIND FILES -->` and `<!-- report:end -->`).
+    #[arg(long, value_name = "FILE")]
+    pub readme: Option<PathBuf>,
 }
 
 impl Args {
@@ -78,7 +83,11 @@ impl Args {
                 s += &format!(" {flag} {}", p.display());
             }
         }
-        s + &format!(" --out {}", self.out.display())
+        s += &format!(" --out {}", self.out.display());
+        if let Some(r) = &self.readme {
+            s += &format!(" --readme {}", r.display());
+        }
+        s
     }
 }
 
@@ -330,6 +339,13 @@ pub fn run(args: &Args) -> Result<()> {
         .chain(&w.figures)
     {
         println!("wrote {}", f.display());
+    }
+    if let Some(r) = &args.readme {
+        if readme::write(r)? {
+            println!("wrote {} (its report regions)", r.display());
+        } else {
+            println!("{}: its report regions are up to date", r.display());
+        }
     }
     Ok(())
 }

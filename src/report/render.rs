@@ -327,7 +327,9 @@ fn fig6_note(inputs: &Inputs) -> String {
             let (Some(n), Some(calls)) = (r.decisions, d.calls) else {
                 continue;
             };
-            let first = !held.iter().any(|h| h.starts_with(&format!("{} ", r.policy)));
+            let first = !held
+                .iter()
+                .any(|h| h.starts_with(&format!("{} ", r.policy)));
             if n < calls && first {
                 held.push(format!("{} {n} of {calls} calls", r.policy));
             }
