@@ -5,9 +5,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use safeturn::bench::{DecisionReport, UpdaterReport};
 use safeturn::checker::validate::{Sample, calibration};
 use safeturn::eval::EvalRecord;
-use safeturn::report::{self, Args, DecisionBench, Inputs, UpdaterBench, paper};
+use safeturn::report::{self, Args, Inputs, paper};
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -23,6 +24,7 @@ fn args(out: &Path) -> Args {
         bench_updater: Some(fixture("bench-updater.json")),
         calibration: Some(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/ps_calibration")),
         out: out.to_path_buf(),
+        readme: None,
     }
 }
 
@@ -279,7 +281,7 @@ fn the_numbers_in_the_tables_equal_the_json() {
     }
 
     // The benchmarks, exactly.
-    let dec = DecisionBench::load(&fixture("bench-decision.json")).unwrap();
+    let dec = DecisionReport::load(&fixture("bench-decision.json")).unwrap();
     let rows = html_rows(&html, "bench-decision");
     assert_eq!(rows.len(), dec.rows.len());
     for (row, r) in rows.iter().zip(&dec.rows) {
@@ -290,7 +292,7 @@ fn the_numbers_in_the_tables_equal_the_json() {
         assert_eq!(row[5].parse::<f64>().ok(), r.median_us);
         assert_eq!(row[6].parse::<f64>().ok(), r.p99_us);
     }
-    let upd = UpdaterBench::load(&fixture("bench-updater.json")).unwrap();
+    let upd = UpdaterReport::load(&fixture("bench-updater.json")).unwrap();
     let rows = html_rows(&html, "bench-updater");
     assert_eq!(rows.len(), upd.rows.len());
     for (row, r) in rows.iter().zip(&upd.rows) {
@@ -433,6 +435,15 @@ fn bad_input_is_an_error_naming_the_file() {
         e.contains(&p.display().to_string()) && e.contains("not a `safeturn bench updater` file"),
         "{e}"
     );
+    let p = write(
+        "bench3.json",
+        "{\"bench\": \"updater\", \"rows\": [{\"updater\": \"particle\", \"n_cars\": 2, \"n_pedestrians\": 1, \"update_us\": 1.0}, {\"updater\": \"particle\", \"n_cars\": 2, \"n_pedestrians\": 1, \"update_us\": 2.0}]}",
+    );
+    let e = load_err(&with_bench(None, Some(p.clone())));
+    assert!(
+        e.contains(&p.display().to_string()) && e.contains("repeats (particle, 2 cars)"),
+        "{e}"
+    );
     let p = dir.path().join("no-such-bench.json");
     let e = load_err(&with_bench(None, Some(p.clone())));
     assert!(e.contains(&p.display().to_string()), "{e}");
@@ -494,6 +505,99 @@ fn the_command_line_reports_bad_input_without_panicking() {
     assert!(dir.path().join("out/fig7.png").exists());
 }
 
+#[test]
+fn the_benches_write_what_the_report_reads() {
+    // One schema: `bench decision --json` and `bench updater --json` are read back by the
+    // report as they are, and its bench tables carry their numbers.
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_safeturn"))
+            .args(args)
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    run(&[
+        "bench",
+        "decision",
+        "--policy",
+        "rule-based",
+        "--cars",
+        "1,3",
+        "--calls",
+        "20",
+        "--json",
+        "d.json",
+        "--note",
+        "test",
+    ]);
+    run(&[
+        "bench",
+        "updater",
+        "--updater",
+        "previous,particle",
+        "--cars",
+        "2,5",
+        "--steps",
+        "5",
+        "--episodes",
+        "1",
+        "--json",
+        "u.json",
+    ]);
+    let dec = DecisionReport::load(&dir.path().join("d.json")).unwrap();
+    let upd = UpdaterReport::load(&dir.path().join("u.json")).unwrap();
+    assert_eq!(dec.bench, "decision");
+    assert_eq!(dec.note.as_deref(), Some("test"));
+    let cars: Vec<u32> = dec.rows.iter().map(|r| r.n_cars).collect();
+    assert_eq!(cars, [1, 3]);
+    for r in &dec.rows {
+        // The rule-based ego holds nothing: every call decides.
+        assert_eq!(r.decisions, Some(20), "{r:?}");
+        assert!(r.decision_us > 0.0 && r.call_us.is_some(), "{r:?}");
+    }
+    let keys: Vec<(&str, u32)> = upd
+        .rows
+        .iter()
+        .map(|r| (r.updater.as_str(), r.n_cars))
+        .collect();
+    assert_eq!(
+        keys,
+        [
+            ("previous", 2),
+            ("previous", 5),
+            ("particle", 2),
+            ("particle", 5)
+        ]
+    );
+    let a = Args {
+        bench_decision: Some(dir.path().join("d.json")),
+        bench_updater: Some(dir.path().join("u.json")),
+        calibration: None,
+        ..args(&dir.path().join("out"))
+    };
+    let w = build(&a);
+    let html = std::fs::read_to_string(&w.html).unwrap();
+    let rows = html_rows(&html, "bench-decision");
+    assert_eq!(rows.len(), dec.rows.len());
+    for (row, r) in rows.iter().zip(&dec.rows) {
+        assert_eq!(row[4].parse::<f64>().unwrap(), r.decision_us);
+        assert_eq!(row[7], r.decisions.unwrap().to_string());
+    }
+    let rows = html_rows(&html, "bench-updater");
+    assert_eq!(rows.len(), upd.rows.len());
+    for (row, r) in rows.iter().zip(&upd.rows) {
+        assert_eq!(row[3].parse::<f64>().unwrap(), r.update_us);
+    }
+    assert!(html.contains("Bench decision: test."), "the note is quoted");
+}
+
 /// The command that wrote docs/report/ (docs/report.md).
 fn committed_args() -> Args {
     let p = PathBuf::from;
@@ -505,8 +609,9 @@ fn committed_args() -> Args {
         ],
         bench_decision: Some(p("docs/bench-decision.json")),
         bench_updater: Some(p("docs/bench-updater.json")),
-        calibration: Some(p("docs/ps_calibration")),
+        calibration: Some(p("docs/ps_calibration.json")),
         out: p("docs/report"),
+        readme: Some(p("README.md")),
     }
 }
 
@@ -534,4 +639,72 @@ fn the_committed_report_is_what_the_command_writes() {
             a.command_line()
         );
     }
+    // The README's result tables are the command's regions, as committed.
+    let readme = root.join("README.md");
+    let text = std::fs::read_to_string(&readme).unwrap();
+    let fresh = report::readme::rewrite(&text, Path::new("README.md")).unwrap();
+    if fresh != text {
+        let line = text
+            .lines()
+            .zip(fresh.lines())
+            .position(|(a, b)| a != b)
+            .unwrap_or(0);
+        panic!(
+            "README.md's report regions are stale from line {}: run `{}`\n  committed: {:?}\n  fresh:     {:?}",
+            line + 1,
+            a.command_line(),
+            text.lines().nth(line),
+            fresh.lines().nth(line)
+        );
+    }
+    assert!(
+        text.matches("<!-- report:begin ").count() >= 6,
+        "the README's result tables are generated regions"
+    );
+}
+
+#[test]
+fn readme_regions_are_rewritten_and_bad_markers_are_errors() {
+    let mirror = fixture("mirror.json");
+    let m = mirror.display();
+    let text = format!(
+        "# Title\n\nprose kept\n<!-- report:begin table {m} -->\n```\nold numbers\n```\n<!-- report:end -->\nmore prose\n<!-- report:begin compare-worlds {m} {} -->\n<!-- report:end -->\n",
+        fixture("sumo.json").display()
+    );
+    let f = Path::new("R.md");
+    let out = report::readme::rewrite(&text, f).unwrap();
+    let recs = records(&mirror);
+    assert!(out.starts_with("# Title\n\nprose kept\n<!-- report:begin table "));
+    assert!(out.contains(&format!(
+        "-->\n```\n{}```\n<!-- report:end -->\nmore prose\n",
+        safeturn::eval::format_table(&recs)
+    )));
+    assert!(!out.contains("old numbers"));
+    let mut both = recs.clone();
+    both.extend(records(&fixture("sumo.json")));
+    assert!(out.ends_with(&format!(
+        "```\n{}```\n<!-- report:end -->\n",
+        safeturn::eval::format_world_comparison(&both)
+    )));
+    // Rewriting again changes nothing.
+    assert_eq!(report::readme::rewrite(&out, f).unwrap(), out);
+    let err = |t: &str| match report::readme::rewrite(t, f) {
+        Ok(_) => panic!("accepted {t:?}"),
+        Err(e) => e.to_string(),
+    };
+    let e = err("no regions\n");
+    assert!(
+        e.contains("R.md") && e.contains("no `<!-- report:begin"),
+        "{e}"
+    );
+    let e = err(&format!("<!-- report:begin table {m} -->\n"));
+    assert!(e.contains("R.md:1") && e.contains("not closed"), "{e}");
+    let e = err("x\n<!-- report:end -->\n");
+    assert!(e.contains("R.md:2") && e.contains("without"), "{e}");
+    let e = err("<!-- report:begin chart a.json -->\n<!-- report:end -->\n");
+    assert!(e.contains("unknown kind `chart`"), "{e}");
+    let e = err("<!-- report:begin table -->\n<!-- report:end -->\n");
+    assert!(e.contains("names no file"), "{e}");
+    let e = err("<!-- report:begin table /no/such.json -->\n<!-- report:end -->\n");
+    assert!(e.contains("/no/such.json"), "{e}");
 }

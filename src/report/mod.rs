@@ -15,9 +15,9 @@
 //! precision of `safeturn table`); nothing is typed. The outputs depend only on the inputs
 //! (no time stamps), so the committed report is what the command writes.
 
-pub mod bench;
 mod figures;
 pub mod paper;
+pub mod readme;
 mod render;
 
 use std::collections::BTreeMap;
@@ -27,7 +27,7 @@ use crate::checker::validate::CalibrationRow;
 use crate::error::{Error, Result};
 use crate::eval::EvalRecord;
 
-pub use bench::{DecisionBench, DecisionRow, UpdaterBench, UpdaterRow};
+pub use crate::bench::{DecisionReport, UpdaterReport};
 
 /// The command line of `safeturn report`.
 #[derive(Debug, Clone, Default, clap::Args)]
@@ -52,6 +52,10 @@ pub struct Args {
     /// Output directory.
     #[arg(long, default_value = "docs/report")]
     pub out: PathBuf,
+    /// Also rewrite the generated regions of this markdown file (the README's result tables,
+    /// between `<!-- report:begin KIND FILES -->` and `<!-- report:end -->`).
+    #[arg(long, value_name = "FILE")]
+    pub readme: Option<PathBuf>,
 }
 
 impl Args {
@@ -79,7 +83,11 @@ impl Args {
                 s += &format!(" {flag} {}", p.display());
             }
         }
-        s + &format!(" --out {}", self.out.display())
+        s += &format!(" --out {}", self.out.display());
+        if let Some(r) = &self.readme {
+            s += &format!(" --readme {}", r.display());
+        }
+        s
     }
 }
 
@@ -108,8 +116,8 @@ pub enum Calibration {
 #[derive(Debug, Clone)]
 pub struct Inputs {
     pub evals: Vec<EvalFile>,
-    pub decision: Option<(PathBuf, DecisionBench)>,
-    pub updater: Option<(PathBuf, UpdaterBench)>,
+    pub decision: Option<(PathBuf, DecisionReport)>,
+    pub updater: Option<(PathBuf, UpdaterReport)>,
     pub calibration: Option<Calibration>,
 }
 
@@ -232,11 +240,11 @@ impl Inputs {
             }
         }
         let decision = match &args.bench_decision {
-            Some(p) => Some((p.clone(), DecisionBench::load(p)?)),
+            Some(p) => Some((p.clone(), DecisionReport::load(p)?)),
             None => None,
         };
         let updater = match &args.bench_updater {
-            Some(p) => Some((p.clone(), UpdaterBench::load(p)?)),
+            Some(p) => Some((p.clone(), UpdaterReport::load(p)?)),
             None => None,
         };
         let calibration = args
@@ -331,6 +339,13 @@ pub fn run(args: &Args) -> Result<()> {
         .chain(&w.figures)
     {
         println!("wrote {}", f.display());
+    }
+    if let Some(r) = &args.readme {
+        if readme::write(r)? {
+            println!("wrote {} (its report regions)", r.display());
+        } else {
+            println!("{}: its report regions are up to date", r.display());
+        }
     }
     Ok(())
 }
