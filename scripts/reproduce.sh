@@ -72,5 +72,6 @@ echo "== report"
 "$BIN" report --mirror "$OUT/eval-mirror.json,$OUT/eval-updaters.json" \
   --sumo "$OUT/eval-sumo-masked.json,$OUT/eval-sumo-baselines.json" \
   --bench-decision "$OUT/bench-decision.json" --bench-updater "$OUT/bench-updater.json" \
-  --calibration "$OUT/ps_calibration" --out "$OUT/report"
+  --calibration "$OUT/ps_calibration.json" --out "$OUT/report" \
+  $([ "$OUT" = docs ] && echo --readme README.md)
 echo "grid and report in $(( $(date +%s) - START )) s: $OUT/report/index.html"
