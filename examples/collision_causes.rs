@@ -7,7 +7,7 @@
 //! perfect sensing. One line per collision, then summary tables.
 //!
 //! cargo run --release --example collision_causes [scenario] [policies] [updater] [episodes]
-//! (SEED=N; SENSOR=perfect; VERBOSE=1 adds the partner's history, see `Collision::history`; HOLD=fixed|interruptible; SHIELD=budget|threshold; VERBOSE=1 prints each collision.)
+//! (SEED=N; SENSOR=perfect|no-misses|no-phantoms|no-position|no-speed; PED_BIRTH=p; VERBOSE=1 adds the partner's history, see `Collision::history`; HOLD=fixed|interruptible; SHIELD=budget|threshold; VERBOSE=1 prints each collision.)
 //!
 //! P_S here is the table over the updater's belief (`ps_belief`, QMDP presence), without the
 //! policies' short recall of lost road users, so it can differ from the policy's own value when
@@ -72,6 +72,8 @@ struct Collision {
     /// decision step is written as its P_S of the action taken (one digit: floor(10 P_S),
     /// `*` for ≥ λ), upper-case when the partner was detected.
     history: String,
+    /// The cause, read at the last confident decision (see `cause_of`).
+    cause: &'static str,
 }
 
 fn bucket(p: f64) -> &'static str {
@@ -137,21 +139,24 @@ fn main() -> safeturn::Result<()> {
     let verbose = std::env::var("VERBOSE").is_ok();
     // SENSOR=perfect runs the episodes themselves with perfect sensing.
     let mut sc = sc;
-    if std::env::var("SENSOR").as_deref() == Ok("perfect") {
-        sc.sensor = SensorSpec::PERFECT;
+    // SENSOR=no-misses|no-position|no-speed|no-phantoms switches one error source off.
+    match std::env::var("SENSOR").as_deref() {
+        Ok("perfect") => sc.sensor = SensorSpec::PERFECT,
+        Ok("no-misses") => sc.sensor.false_negative_rate = 0.0,
+        Ok("no-phantoms") => sc.sensor.false_positive_rate = 0.0,
+        Ok("no-position") => sc.sensor.pos_sigma = (0.0, 0.0),
+        Ok("no-speed") => sc.sensor.vel_sigma = (0.0, 0.0),
+        _ => {}
     }
     let params = Params::default();
     let map = Arc::new(Map::load_default()?);
-    let table = Arc::new(
-        PsTable::load_or_build(
-            &root.join("cache"),
-            &map,
-            &params,
-            &CheckerParams::default(),
-            true,
-        )?
-        .0,
-    );
+    // PED_BIRTH=p: the table built with that pedestrian appearance probability per model step.
+    let mut checker = CheckerParams::default();
+    if let Some(p) = std::env::var("PED_BIRTH").ok().and_then(|v| v.parse().ok()) {
+        checker.ped_birth = p;
+    }
+    let table =
+        Arc::new(PsTable::load_or_build(&root.join("cache"), &map, &params, &checker, true)?.0);
     let load = |n: &str| -> safeturn::Result<Arc<QNet>> {
         Ok(Arc::new(QNet::load(
             &root.join(format!("models/{n}.json")),
@@ -240,109 +245,160 @@ fn main() -> safeturn::Result<()> {
                 })?;
                 Ok((outcome, log, w.scene().clone()))
             };
-        let results: Vec<(Outcome, Option<Collision>)> = (0..episodes)
-            .into_par_iter()
-            .map(|ep| -> safeturn::Result<(Outcome, Option<Collision>)> {
-                let (outcome, log, fin) = run(ep, sc.sensor)?;
-                if outcome != Outcome::Collision {
-                    return Ok((outcome, None));
+        // The budget the shield let the policy spend (P_S as the policy saw it): the start
+        // state's own risk 1 − L(s_0) plus the gaps L(s_t) − P_S(s_t, a_t) of the decisions.
+        let spent = |log: &[Step]| -> f64 {
+            let mut first = true;
+            let mut total = 0.0;
+            for st in log.iter().filter(|st| st.step % period == 0) {
+                let best = st.ps_policy.iter().copied().fold(0.0, f64::max);
+                if first {
+                    total += 1.0 - best;
+                    first = false;
                 }
-                let (pid, partner, crossing) = partner(&map, &fin);
-                let front = fin.ego.s + half - stop_line;
-                let position = if front <= 1e-6 {
-                    "before line".to_string()
-                } else {
-                    let on = ego.crossings.iter().find(|rc| {
-                        fin.ego.s + half > rc.s - rc.half_extent
-                            && fin.ego.s - half < rc.s + rc.half_extent
-                    });
-                    match on {
-                        Some(rc) => {
-                            let reg = fin.ego.s + half > rc.s - safeturn::behavior::PED_VEHICLE_GAP
-                                && fin.ego.s - half < rc.s + safeturn::behavior::PED_VEHICLE_GAP;
-                            let mine = crossing == Some(rc.crossing);
-                            format!(
-                                "on {} {}{}",
-                                map.crossings[rc.crossing].id,
-                                if reg { "registered" } else { "unregistered" },
-                                if mine || crossing.is_none() {
-                                    ""
-                                } else {
-                                    " (other)"
-                                }
-                            )
-                        }
-                        None => "junction".to_string(),
+                total += (best - st.ps_policy[st.action]).max(0.0);
+            }
+            total
+        };
+        let results: Vec<(Outcome, f64, Option<Collision>)> = (0..episodes)
+            .into_par_iter()
+            .map(
+                |ep| -> safeturn::Result<(Outcome, f64, Option<Collision>)> {
+                    let (outcome, log, fin) = run(ep, sc.sensor)?;
+                    let spent = spent(&log);
+                    if outcome != Outcome::Collision {
+                        return Ok((outcome, spent, None));
                     }
-                };
-                // Decision steps: every `period` steps from 0 with fixed holds.
-                let decisions: Vec<&Step> = log.iter().filter(|st| st.step % period == 0).collect();
-                let last = decisions.last().expect("one decision");
-                let leave_step = log
-                    .iter()
-                    .find(|st| st.s > start_s + 1e-6)
-                    .map(|st| st.step);
-                let leave =
-                    leave_step.and_then(|ls| decisions.iter().rev().find(|d| d.step < ls).copied());
-                let (perfect, _, _) = run(ep, SensorSpec::PERFECT)?;
-                let lambda = table.meta.checker.threshold;
-                let end = log.last().map_or(0, |st| st.step);
-                let confident = decisions
-                    .iter()
-                    .rev()
-                    .find(|d| d.ps_policy[d.action] >= lambda)
-                    .map(|d| {
-                        (
-                            end - d.step,
-                            d.ps_truth[d.action],
-                            d.present.contains(&pid),
-                            d.observed.contains(&pid),
-                            d.visible.contains(&pid),
-                        )
-                    });
-                let history: String = log
-                    .iter()
-                    .filter(|st| st.present.contains(&pid))
-                    .map(|st| {
-                        let seen = st.observed.contains(&pid);
-                        if st.step % period == 0 {
-                            let p = st.ps_policy[st.action];
-                            if p >= lambda {
-                                if seen { '#' } else { '*' }
-                            } else {
-                                let d = char::from(b'0' + (p * 10.0).floor().min(9.0) as u8);
-                                if seen { d } else { '_' }
+                    let (pid, partner, crossing) = partner(&map, &fin);
+                    let front = fin.ego.s + half - stop_line;
+                    let position = if front <= 1e-6 {
+                        "before line".to_string()
+                    } else {
+                        let on = ego.crossings.iter().find(|rc| {
+                            fin.ego.s + half > rc.s - rc.half_extent
+                                && fin.ego.s - half < rc.s + rc.half_extent
+                        });
+                        match on {
+                            Some(rc) => {
+                                let reg = fin.ego.s + half
+                                    > rc.s - safeturn::behavior::PED_VEHICLE_GAP
+                                    && fin.ego.s - half
+                                        < rc.s + safeturn::behavior::PED_VEHICLE_GAP;
+                                let mine = crossing == Some(rc.crossing);
+                                format!(
+                                    "on {} {}{}",
+                                    map.crossings[rc.crossing].id,
+                                    if reg { "registered" } else { "unregistered" },
+                                    if mine || crossing.is_none() {
+                                        ""
+                                    } else {
+                                        " (other)"
+                                    }
+                                )
                             }
-                        } else if seen {
-                            'o'
-                        } else if st.visible.contains(&pid) {
-                            'x'
-                        } else {
-                            'h'
+                            None => "junction".to_string(),
                         }
-                    })
-                    .collect();
-                let c = Collision {
-                    history,
-                    episode: ep,
-                    partner,
-                    partner_id: pid,
-                    front,
-                    position,
-                    ps_last: last.ps_policy[last.action],
-                    ps_leave: leave.map(|d| d.ps_policy[d.action]),
-                    observed_last: last.observed.contains(&pid),
-                    tracked_last: last.tracked.contains(&pid),
-                    present_at_leave: leave.map(|d| d.present.contains(&pid)),
-                    perfect,
-                    confident,
-                };
-                Ok((outcome, Some(c)))
-            })
+                    };
+                    // Decision steps: every `period` steps from 0 with fixed holds.
+                    let decisions: Vec<&Step> =
+                        log.iter().filter(|st| st.step % period == 0).collect();
+                    let last = decisions.last().expect("one decision");
+                    let leave_step = log
+                        .iter()
+                        .find(|st| st.s > start_s + 1e-6)
+                        .map(|st| st.step);
+                    let leave = leave_step
+                        .and_then(|ls| decisions.iter().rev().find(|d| d.step < ls).copied());
+                    let (perfect, _, _) = run(ep, SensorSpec::PERFECT)?;
+                    let lambda = table.meta.checker.threshold;
+                    let end = log.last().map_or(0, |st| st.step);
+                    let confident = decisions
+                        .iter()
+                        .rev()
+                        .find(|d| d.ps_policy[d.action] >= lambda)
+                        .map(|d| {
+                            (
+                                end - d.step,
+                                d.ps_truth[d.action],
+                                d.present.contains(&pid),
+                                d.observed.contains(&pid),
+                                d.visible.contains(&pid),
+                            )
+                        });
+                    let history: String = log
+                        .iter()
+                        .filter(|st| st.present.contains(&pid))
+                        .map(|st| {
+                            let seen = st.observed.contains(&pid);
+                            if st.step % period == 0 {
+                                let p = st.ps_policy[st.action];
+                                if p >= lambda {
+                                    if seen { '#' } else { '*' }
+                                } else {
+                                    let d = char::from(b'0' + (p * 10.0).floor().min(9.0) as u8);
+                                    if seen { d } else { '_' }
+                                }
+                            } else if seen {
+                                'o'
+                            } else if st.visible.contains(&pid) {
+                                'x'
+                            } else {
+                                'h'
+                            }
+                        })
+                        .collect();
+                    let cause = match decisions
+                        .iter()
+                        .rev()
+                        .find(|d| d.ps_policy[d.action] >= lambda)
+                    {
+                        None => "no confident decision",
+                        Some(d) if !d.present.contains(&pid) => {
+                            "A born after the last confident decision (birth process)"
+                        }
+                        Some(d) if d.observed.contains(&pid) => {
+                            if d.ps_truth[d.action] >= lambda {
+                                "F detected, truth P_S >= lambda (model)"
+                            } else {
+                                "E detected, truth P_S < lambda (sensing noise)"
+                            }
+                        }
+                        Some(d) if !d.visible.contains(&pid) => "D occluded",
+                        Some(d) => {
+                            let seen_before = log
+                                .iter()
+                                .any(|st| st.step < d.step && st.observed.contains(&pid));
+                            if seen_before {
+                                "C missed, seen before (recall)"
+                            } else {
+                                "B missed at its first steps (false negative)"
+                            }
+                        }
+                    };
+                    let c = Collision {
+                        cause,
+                        history,
+                        episode: ep,
+                        partner,
+                        partner_id: pid,
+                        front,
+                        position,
+                        ps_last: last.ps_policy[last.action],
+                        ps_leave: leave.map(|d| d.ps_policy[d.action]),
+                        observed_last: last.observed.contains(&pid),
+                        tracked_last: last.tracked.contains(&pid),
+                        present_at_leave: leave.map(|d| d.present.contains(&pid)),
+                        perfect,
+                        confident,
+                    };
+                    Ok((outcome, spent, Some(c)))
+                },
+            )
             .collect::<safeturn::Result<_>>()?;
         let n = results.len();
         let count = |o: Outcome| results.iter().filter(|r| r.0 == o).count();
-        let colls: Vec<&Collision> = results.iter().filter_map(|r| r.1.as_ref()).collect();
+        let colls: Vec<&Collision> = results.iter().filter_map(|r| r.2.as_ref()).collect();
+        let mean_spent = results.iter().map(|r| r.1).sum::<f64>() / n.max(1) as f64;
         println!(
             "== {} on {} ({}), seed {seed}, {n} episodes: {} collisions ({:.2} %), {} timeouts ({:.2} %)",
             kind.name(),
@@ -353,10 +409,14 @@ fn main() -> safeturn::Result<()> {
             count(Outcome::Timeout),
             100.0 * count(Outcome::Timeout) as f64 / n as f64
         );
+        println!(
+            "  risk the shield let it take (1 − L(s_0) + Σ gaps, the model's bound on failure): mean {:.3} %",
+            100.0 * mean_spent
+        );
         if verbose {
             for c in &colls {
                 println!(
-                    "  ep {:>5} {:<18} id {:>3} front {:+.2} {:<28} P_S last {:.3} leave {} obs {} trk {} present@leave {:?} perfect {:?} confident {:?}\n      {}",
+                    "  ep {:>5} {:<18} id {:>3} front {:+.2} {:<28} P_S last {:.3} leave {} obs {} trk {} present@leave {:?} perfect {:?} confident {:?} cause {}\n      {}",
                     c.episode,
                     c.partner,
                     c.partner_id,
@@ -369,6 +429,7 @@ fn main() -> safeturn::Result<()> {
                     c.present_at_leave,
                     c.perfect,
                     c.confident,
+                    c.cause,
                     c.history
                 );
             }
@@ -383,6 +444,13 @@ fn main() -> safeturn::Result<()> {
                 println!("    {v:>4}  {k}");
             }
         };
+        table_of(
+            "cause (at the last decision the policy's P_S scored >= lambda)",
+            &|c| c.cause.to_string(),
+        );
+        table_of("cause × partner", &|c| {
+            format!("{} | {}", &c.cause[..1], c.partner)
+        });
         table_of("partner × ego position", &|c| {
             format!("{} | {}", c.partner, c.position)
         });

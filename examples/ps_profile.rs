@@ -18,7 +18,12 @@ fn main() -> safeturn::Result<()> {
     let map = Arc::new(Map::load_default()?);
     let params = Params::default();
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cache");
-    let (t, _) = PsTable::load_or_build(&dir, &map, &params, &CheckerParams::default(), true)?;
+    // PED_BIRTH=p: the table built with that pedestrian appearance probability per model step.
+    let mut checker = CheckerParams::default();
+    if let Some(p) = std::env::var("PED_BIRTH").ok().and_then(|v| v.parse().ok()) {
+        checker.ped_birth = p;
+    }
+    let (t, _) = PsTable::load_or_build(&dir, &map, &params, &checker, true)?;
     let r = map
         .route_by_id(route_id)
         .ok_or_else(|| safeturn::Error::InvalidArgument(format!("no route {route_id}")))?;

@@ -33,6 +33,10 @@ fn snap(t: f64) -> f64 {
 /// The ego node just past its start, its front this far onto the junction (m).
 const ON_JUNCTION_NODE: f64 = 0.25;
 
+/// How far on the unregistered side of a pedestrian registration threshold its node lies (m):
+/// enough that rounding in `s ± length / 2` cannot put the node on the registered side.
+const REGISTRATION_EPS: f64 = 1e-6;
+
 /// Anchors closer than this to another node are merged into it (m).
 const ANCHOR_MERGE: f64 = 0.2;
 
@@ -230,6 +234,17 @@ impl Grid {
             }
             for c in &ego.crossings {
                 anchors.extend([c.s - c.half_extent - half, c.s + c.half_extent + half]);
+                // Where the crossing's pedestrians start and stop registering the ego
+                // (`behavior::pedestrian_speed`: its front more than PED_VEHICLE_GAP short of the
+                // crossing's centre line, its rear less than that past it), as nodes on the
+                // unregistered side. Otherwise the ego entering the crossing, its front up to
+                // 1.27 m in and not yet an obstacle to them, is interpolated with a node where
+                // they wait for it, and pedestrians walk into it in the world but not in the model.
+                let gap = crate::behavior::PED_VEHICLE_GAP;
+                anchors.extend([
+                    c.s - gap - half - REGISTRATION_EPS,
+                    c.s + gap + half + REGISTRATION_EPS,
+                ]);
             }
             Axis::anchored(start, ego.window_exit_s, &anchors, res.pos)
         } else {
@@ -458,6 +473,20 @@ mod tests {
         }
         let kerb = map.crossings[0].road_start - map.vtypes.ped.length / 2.0;
         assert!(g.ped_s[0].points().contains(&kerb));
+        // The pedestrians' registration thresholds are nodes, on the unregistered side: no
+        // interpolation blends an unregistered ego with a node where pedestrians wait for it.
+        let gap = crate::behavior::PED_VEHICLE_GAP;
+        for c in &ego.crossings {
+            let registered = |s: f64| s + half > c.s - gap && s - half < c.s + gap;
+            for x in [c.s - gap - half, c.s + gap + half] {
+                let n = nodes
+                    .iter()
+                    .copied()
+                    .find(|&n| (n - x).abs() < 1e-3)
+                    .unwrap_or_else(|| panic!("threshold {x} is no node: {nodes:?}"));
+                assert!(!registered(n), "node {n} registers the ego");
+            }
+        }
     }
 
     #[test]
