@@ -173,13 +173,10 @@ fn main() -> safeturn::Result<()> {
         decision_steps: None,
         hold: HoldMode::parse(&std::env::var("HOLD").unwrap_or_else(|_| "fixed".into()))?,
     };
-    let period = u32::try_from(
-        table
-            .meta
-            .checker
-            .steps_per_model_step(table.meta.params.dt),
-    )
-    .unwrap_or(5);
+    let period = table
+        .meta
+        .checker
+        .steps_per_model_step(table.meta.params.dt);
     let ego = map.ego();
     let stop_line = ego.stop_line_s;
     let half = map.vtypes.ego.length / 2.0;
