@@ -4,7 +4,7 @@
 //!
 //! cargo run --release --example collisions [scenario] [policy] [updater] [episodes] [shown]
 //! (SHOW_STEPS=N: how many steps are shown before each collision; QMDP=presence|threshold;
-//! SHIELD=budget|threshold; HOLD=interruptible|fixed; OUTCOME=timeout shows timeouts instead. "safe" is the λ-threshold set, for reference.)
+//! SEED=N; EPISODE=K; SHIELD=budget|threshold; HOLD=interruptible|fixed; OUTCOME=timeout shows timeouts instead. "safe" is the λ-threshold set, for reference.)
 
 use std::sync::Arc;
 
@@ -70,8 +70,17 @@ fn main() -> safeturn::Result<()> {
     let mut sensor = Sensor::new(sc.sensor)?;
     let mut upd = spec.build(&sc.sensor)?;
     let (mut collisions, mut printed) = (0, 0);
+    // SEED=N: the evaluation seed (default 1); EPISODE=K: only that episode.
+    let eval_seed: u64 = std::env::var("SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
+    let only: Option<u64> = std::env::var("EPISODE").ok().and_then(|v| v.parse().ok());
     for ep in 0..episodes {
-        let seed = safeturn::seed::episode_seed(1, sc.name, ep);
+        if only.is_some_and(|k| k != ep) {
+            continue;
+        }
+        let seed = safeturn::seed::episode_seed(eval_seed, sc.name, ep);
         let mut log: Vec<String> = Vec::new();
         let ctl = Controller {
             sensor: &mut sensor,
