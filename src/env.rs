@@ -203,16 +203,7 @@ impl EnvSpec {
 
 /// The checker's parameters at a named resolution (`paper`, `coarse`, `tiny`).
 pub fn checker_params(resolution: &str) -> Result<CheckerParams> {
-    let res = match resolution {
-        "paper" => Resolution::PAPER,
-        "coarse" => Resolution::COARSE,
-        "tiny" => Resolution::TINY,
-        other => {
-            return Err(Error::InvalidArgument(format!(
-                "unknown resolution '{other}'; valid: paper, coarse, tiny"
-            )));
-        }
-    };
+    let res = Resolution::parse(resolution)?;
     Ok(CheckerParams {
         res,
         ..CheckerParams::default()

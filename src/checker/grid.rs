@@ -33,6 +33,10 @@ fn snap(t: f64) -> f64 {
 /// The ego node just past its start, its front this far onto the junction (m).
 const ON_JUNCTION_NODE: f64 = 0.25;
 
+/// How far on the unregistered side of a pedestrian registration threshold its node lies (m):
+/// enough that rounding in `s ± length / 2` cannot put the node on the registered side.
+const REGISTRATION_EPS: f64 = 1e-6;
+
 /// Anchors closer than this to another node are merged into it (m).
 const ANCHOR_MERGE: f64 = 0.2;
 
@@ -132,6 +136,12 @@ pub struct Resolution {
     /// front just on the junction, crossing edges and conflict-zone boundaries, the cars'
     /// resting points, the pedestrians' kerbs.
     pub stop_nodes: bool,
+    /// Whether, in addition, the places where the pedestrians of each of the ego's crossings
+    /// start and stop registering the ego are ego nodes (on the unregistered side):
+    /// `--resolution paper-registration` (docs/checker.md, "Scenario e's collisions"). Off in
+    /// the default tables; absent from their key when off, so those tables are unchanged.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub registration_nodes: bool,
 }
 
 impl Resolution {
@@ -142,6 +152,12 @@ impl Resolution {
         vel: 2.0,
         ped_pos: 1.0,
         stop_nodes: true,
+        registration_nodes: false,
+    };
+    /// [`Resolution::PAPER`] with the pedestrians' registration thresholds as ego nodes.
+    pub const PAPER_REGISTRATION: Resolution = Resolution {
+        registration_nodes: true,
+        ..Resolution::PAPER
     };
     /// A coarse grid for tests and quick looks.
     pub const COARSE: Resolution = Resolution {
@@ -149,6 +165,7 @@ impl Resolution {
         vel: 5.0,
         ped_pos: 2.5,
         stop_nodes: true,
+        registration_nodes: false,
     };
     /// A very coarse uniform grid, small enough for explicit exports.
     pub const TINY: Resolution = Resolution {
@@ -156,7 +173,26 @@ impl Resolution {
         vel: 5.0,
         ped_pos: 5.0,
         stop_nodes: false,
+        registration_nodes: false,
     };
+
+    pub const NAMES: &'static str = "paper, paper-registration, coarse, tiny";
+
+    /// The resolution of a name (`--resolution`).
+    pub fn parse(name: &str) -> crate::error::Result<Resolution> {
+        Ok(match name {
+            "paper" => Resolution::PAPER,
+            "paper-registration" => Resolution::PAPER_REGISTRATION,
+            "coarse" => Resolution::COARSE,
+            "tiny" => Resolution::TINY,
+            other => {
+                return Err(crate::error::Error::InvalidArgument(format!(
+                    "unknown resolution '{other}'; valid: {}",
+                    Resolution::NAMES
+                )));
+            }
+        })
+    }
 }
 
 /// Index layout: state = (ego · n_car + car) · n_ped + ped, where the last car index and the
@@ -230,6 +266,19 @@ impl Grid {
             }
             for c in &ego.crossings {
                 anchors.extend([c.s - c.half_extent - half, c.s + c.half_extent + half]);
+                // Where the crossing's pedestrians start and stop registering the ego
+                // (`behavior::pedestrian_speed`: its front more than PED_VEHICLE_GAP short of the
+                // crossing's centre line, its rear less than that past it), as nodes on the
+                // unregistered side. Otherwise the ego entering the crossing, its front up to
+                // 1.27 m in and not yet an obstacle to them, is interpolated with a node where
+                // they wait for it, and pedestrians walk into it in the world but not in the model.
+                if res.registration_nodes {
+                    let gap = crate::behavior::PED_VEHICLE_GAP;
+                    anchors.extend([
+                        c.s - gap - half - REGISTRATION_EPS,
+                        c.s + gap + half + REGISTRATION_EPS,
+                    ]);
+                }
             }
             Axis::anchored(start, ego.window_exit_s, &anchors, res.pos)
         } else {
@@ -458,6 +507,35 @@ mod tests {
         }
         let kerb = map.crossings[0].road_start - map.vtypes.ped.length / 2.0;
         assert!(g.ped_s[0].points().contains(&kerb));
+    }
+
+    #[test]
+    fn registration_grid_has_the_pedestrians_thresholds_as_nodes() {
+        let map = Map::load_default().unwrap();
+        let params = crate::params::Params::default();
+        let g = Grid::new(&map, Resolution::PAPER_REGISTRATION, &params);
+        let (ego, half) = (map.ego(), map.vtypes.ego.length / 2.0);
+        let nodes = g.ego_s.points();
+        // The pedestrians' registration thresholds are nodes, on the unregistered side: no
+        // interpolation blends an unregistered ego with a node where pedestrians wait for it.
+        let gap = crate::behavior::PED_VEHICLE_GAP;
+        let default = Grid::new(&map, Resolution::PAPER, &params);
+        assert_ne!(
+            default.ego_s.points(),
+            nodes,
+            "the default grid is unchanged"
+        );
+        for c in &ego.crossings {
+            let registered = |s: f64| s + half > c.s - gap && s - half < c.s + gap;
+            for x in [c.s - gap - half, c.s + gap + half] {
+                let n = nodes
+                    .iter()
+                    .copied()
+                    .find(|&n| (n - x).abs() < 1e-3)
+                    .unwrap_or_else(|| panic!("threshold {x} is no node: {nodes:?}"));
+                assert!(!registered(n), "node {n} registers the ego");
+            }
+        }
     }
 
     #[test]

@@ -38,8 +38,9 @@ impl MapArgs {
 /// The model checker's table and the policies' settings.
 #[derive(Args, Clone)]
 pub struct TableArgs {
-    /// Grid of the model checker: paper (2 m, 2 m/s, pedestrians 1 m), coarse (4 m, 5 m/s,
-    /// 2.5 m) or tiny (8 m, 5 m/s, 5 m; small enough to export).
+    /// Grid of the model checker: paper (2 m, 2 m/s, pedestrians 1 m), paper-registration
+    /// (paper with the pedestrians' registration thresholds as ego nodes; docs/checker.md),
+    /// coarse (4 m, 5 m/s, 2.5 m) or tiny (8 m, 5 m/s, 5 m; small enough to export).
     #[arg(long, default_value = "paper")]
     pub resolution: String,
     /// Appearance probability of a car per model step (default: the checker's).
@@ -157,16 +158,7 @@ impl TableArgs {
 
     /// The model checker's parameters: the resolution and the birth probabilities.
     pub fn checker(&self) -> Result<CheckerParams> {
-        let res = match self.resolution.as_str() {
-            "paper" => Resolution::PAPER,
-            "coarse" => Resolution::COARSE,
-            "tiny" => Resolution::TINY,
-            other => {
-                return Err(Error::InvalidArgument(format!(
-                    "unknown resolution '{other}'; valid: paper, coarse, tiny"
-                )));
-            }
-        };
+        let res = Resolution::parse(&self.resolution)?;
         let d = CheckerParams::default();
         let birth = |p: Option<f64>, default: f64, flag: &str| match p {
             Some(p) if !(0.0..=1.0).contains(&p) => Err(Error::InvalidArgument(format!(
