@@ -602,7 +602,12 @@ fn the_benches_write_what_the_report_reads() {
 fn committed_args() -> Args {
     let p = PathBuf::from;
     Args {
-        mirror: vec![p("docs/eval-mirror.json"), p("docs/eval-updaters.json")],
+        mirror: vec![
+            p("docs/eval-mirror.json"),
+            p("docs/eval-updaters.json"),
+            p("docs/eval-updaters-baselines.json"),
+            p("docs/eval-updaters-cd.json"),
+        ],
         sumo: vec![
             p("docs/eval-sumo-masked.json"),
             p("docs/eval-sumo-baselines.json"),
