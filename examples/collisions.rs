@@ -134,8 +134,17 @@ fn main() -> safeturn::Result<()> {
                 })
                 .chain(v.belief.pedestrian_tracks().iter().map(|t| {
                     let n = t.hyps.iter().flatten().count();
+                    // Where the first present hypothesis puts it (crossing@s).
+                    let at = t
+                        .hyps
+                        .iter()
+                        .flatten()
+                        .find_map(|p| p.on)
+                        .map_or(String::new(), |o| {
+                            format!(" {}@{:.1}", map.crossings[o.crossing].id, o.s)
+                        });
                     format!(
-                        "p{}:{:.2}/{}{}",
+                        "p{}:{:.2}/{}{}{at}",
                         t.id,
                         t.presence,
                         n,

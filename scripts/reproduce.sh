@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Reproduces the whole evaluation and ends with the report (docs/report/):
 #   mirror  4 policies × scenarios a–e × 10,000 episodes, previous belief  -> docs/eval-mirror.json
-#           4 policies × a–e × ensemble, particle × 10,000                 -> docs/eval-updaters.json
+#           4 policies × a–e × particle filter × 10,000                    -> docs/eval-particle.json
+#           4 policies × a–e × ensemble × 10,000                           -> docs/eval-ensemble.json
 #   SUMO    masked policies × a–e × 10,000                                 -> docs/eval-sumo-masked.json
 #           rule-based, rl × a–e × 2,000                                   -> docs/eval-sumo-baselines.json
 #   benches decision and updater (Fig. 6), the P_S calibration, then safeturn report.
@@ -56,8 +57,10 @@ job() {
 
 job eval-mirror --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
   --episodes "$MASKED" --seed 1
-job eval-updaters --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
-  --updater ensemble,particle --episodes "$MASKED" --seed 1
+job eval-particle --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
+  --updater particle --episodes "$MASKED" --seed 1
+job eval-ensemble --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
+  --updater ensemble --episodes "$MASKED" --seed 1
 job eval-sumo-masked --world sumo --scenario all --policy safe-rl,safe-rule-based \
   --episodes "$MASKED" --seed 1 --workers 2
 job eval-sumo-baselines --world sumo --scenario all --policy rule-based,rl \
@@ -69,7 +72,7 @@ echo "== benches and calibration"
 "$BIN" check --validate "$VALIDATE" --validate-plot "$OUT/ps_calibration" >/dev/null
 
 echo "== report"
-"$BIN" report --mirror "$OUT/eval-mirror.json,$OUT/eval-updaters.json" \
+"$BIN" report --mirror "$OUT/eval-mirror.json,$OUT/eval-particle.json,$OUT/eval-ensemble.json" \
   --sumo "$OUT/eval-sumo-masked.json,$OUT/eval-sumo-baselines.json" \
   --bench-decision "$OUT/bench-decision.json" --bench-updater "$OUT/bench-updater.json" \
   --calibration "$OUT/ps_calibration.json" --out "$OUT/report" \

@@ -674,3 +674,59 @@ fn presence_weighted_qmdp_counts_uncertain_tracks() {
     }
     assert!(found, "no car route made the faint car matter");
 }
+
+/// A road user the ensemble tracks and detects at this step is never a hypothesis that the
+/// checker would count as absent (a pedestrian on no crossing, a car on no route) while the
+/// detection itself is on one: the LSTMs' first estimates, from a zero state, stray.
+#[test]
+fn detected_road_users_are_never_stray_ensemble_hypotheses() {
+    let m = map();
+    let eps = held_out(40, 17);
+    let mut u = spec(UpdaterKind::Ensemble, Some(committed()))
+        .build(&SensorSpec::EVALUATION)
+        .unwrap();
+    let mut routes = Vec::new();
+    let (mut checked_peds, mut checked_cars) = (0, 0);
+    for (i, ep) in eps.iter().enumerate() {
+        for b in run(u.as_mut(), &m, &ep.observations, i as u64)
+            .iter()
+            .zip(&ep.observations)
+        {
+            let (belief, obs) = b;
+            for t in belief.pedestrian_tracks().iter().filter(|t| t.observed) {
+                let Some(det) = obs.scene.pedestrians.iter().find(|p| p.id == t.id) else {
+                    continue;
+                };
+                if m.match_crossing(det.pos, det.heading).is_none() {
+                    continue;
+                }
+                for h in t.hyps.iter().flatten() {
+                    checked_peds += 1;
+                    assert!(
+                        h.on.is_some(),
+                        "pedestrian {} off every crossing: {h:?}",
+                        t.id
+                    );
+                }
+            }
+            for t in belief.car_tracks().iter().filter(|t| t.observed) {
+                let Some(det) = obs.scene.cars.iter().find(|c| c.id == t.id) else {
+                    continue;
+                };
+                m.match_car_routes(det.pos, det.heading, &mut routes);
+                if routes.is_empty() {
+                    continue;
+                }
+                for h in t.hyps.iter().flatten() {
+                    checked_cars += 1;
+                    m.match_car_routes(h.pos, h.heading, &mut routes);
+                    assert!(!routes.is_empty(), "car {} on no route: {h:?}", t.id);
+                }
+            }
+        }
+    }
+    assert!(
+        checked_peds > 1000 && checked_cars > 1000,
+        "{checked_peds} {checked_cars}"
+    );
+}

@@ -604,9 +604,8 @@ fn committed_args() -> Args {
     Args {
         mirror: vec![
             p("docs/eval-mirror.json"),
-            p("docs/eval-updaters.json"),
-            p("docs/eval-updaters-baselines.json"),
-            p("docs/eval-updaters-cd.json"),
+            p("docs/eval-particle.json"),
+            p("docs/eval-ensemble.json"),
         ],
         sumo: vec![
             p("docs/eval-sumo-masked.json"),

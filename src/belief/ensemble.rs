@@ -379,7 +379,18 @@ fn car_hyp(id: EntityId, k: &Kin) -> Car {
     }
 }
 
-/// A pedestrian hypothesis from a decoded network output, matched to a crossing.
+/// Whether a car hypothesis lies on no car route (the checker would count it as absent).
+fn off_routes(map: &Map, c: &Car) -> bool {
+    let mut m = Vec::new();
+    map.match_car_routes(c.pos, c.heading, &mut m);
+    m.is_empty()
+}
+
+/// A pedestrian hypothesis from a decoded network output, matched to a crossing. A
+/// hypothesis that lands on no crossing (or a car's on no route) while the road user is
+/// detected this step is replaced by the detection: the checker counts such a hypothesis as
+/// absent, and a detected road user must not vanish from the shield's view because the
+/// network's estimate strayed (its first steps, from a zero state, stray most).
 fn ped_hyp(map: &Map, id: EntityId, k: &Kin) -> Pedestrian {
     Pedestrian {
         id,
@@ -410,6 +421,8 @@ struct Tracker {
     misses: u32,
     /// Detections so far.
     hits: u32,
+    /// This step's detection, if any.
+    seen: Option<Kin>,
 }
 
 pub struct EnsembleUpdater {
@@ -448,6 +461,7 @@ impl EnsembleUpdater {
             observed: false,
             misses: 0,
             hits: 0,
+            seen: None,
         }
     }
 
@@ -484,6 +498,7 @@ impl BeliefUpdater for EnsembleUpdater {
         }
         for t in &mut self.trackers {
             t.observed = false;
+            t.seen = None;
         }
         let detections = scene
             .cars
@@ -517,6 +532,7 @@ impl BeliefUpdater for EnsembleUpdater {
                 }
             };
             self.trackers[i].observed = true;
+            self.trackers[i].seen = Some(kin);
             self.trackers[i].misses = 0;
             self.trackers[i].hits = self.trackers[i].hits.saturating_add(1);
             inputs.push((i, enc.input(&scene.ego, Some(kin), scene.obstacles.first())));
@@ -575,7 +591,13 @@ impl BeliefUpdater for EnsembleUpdater {
                         .iter()
                         .map(|y| {
                             let (k, p) = enc.decode(y);
-                            (p > thr && !in_view(hid, k.pos)).then(|| car_hyp(t.id, &k))
+                            (p > thr && !in_view(hid, k.pos)).then(|| {
+                                let h = car_hyp(t.id, &k);
+                                match t.seen {
+                                    Some(o) if off_routes(map, &h) => car_hyp(t.id, &o),
+                                    _ => h,
+                                }
+                            })
                         })
                         .collect();
                     if lost_gone(t, &hyps, gate) {
@@ -595,7 +617,13 @@ impl BeliefUpdater for EnsembleUpdater {
                         .iter()
                         .map(|y| {
                             let (k, p) = enc.decode(y);
-                            (p > thr && !in_view(hid, k.pos)).then(|| ped_hyp(map, t.id, &k))
+                            (p > thr && !in_view(hid, k.pos)).then(|| {
+                                let h = ped_hyp(map, t.id, &k);
+                                match t.seen {
+                                    Some(o) if h.on.is_none() => ped_hyp(map, t.id, &o),
+                                    _ => h,
+                                }
+                            })
                         })
                         .collect();
                     if lost_gone(t, &hyps, gate) {

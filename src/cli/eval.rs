@@ -286,15 +286,28 @@ pub struct TableCmd {
     /// counts); without it a missing shard is an error.
     #[arg(long)]
     pub partial: bool,
+    /// Keep only the records (and episodes) of these belief updaters, comma-separated.
+    #[arg(long)]
+    pub updater: Option<String>,
 }
 impl TableCmd {
     /// Prints the files' records (and the world comparison), writes them as one file.
     pub fn run(self) -> Result<()> {
-        let files = self
+        let mut files = self
             .files
             .iter()
             .map(|f| shard::read_file(f))
             .collect::<Result<Vec<_>>>()?;
+        if let Some(spec) = &self.updater {
+            let keep: Vec<&str> = UpdaterKind::parse_list(spec)?
+                .into_iter()
+                .map(|k| k.name())
+                .collect();
+            for f in &mut files {
+                f.records
+                    .retain(|r| keep.contains(&r.record().updater.as_str()));
+            }
+        }
         let sharded = files
             .iter()
             .any(|f| f.records.iter().any(|r| r.record().shard.is_some()));
