@@ -77,6 +77,11 @@ def shard_out(out: Path, k: int, n: int) -> Path:
     return shard_dir(out) / f"shard-{k}-of-{n}.json"
 
 
+def episodes_of(shard_json: Path) -> Path:
+    """The episodes file `safeturn eval --out X.json` writes beside X.json."""
+    return shard_json.with_name(shard_json.stem + ".episodes.jsonl")
+
+
 def merge(binary: Path, out: Path, done: list[Path], n: int) -> None:
     """Merges the finished shards into OUT.json and OUT.episodes.jsonl with safeturn table
     (with --partial while shards are missing)."""
@@ -104,7 +109,6 @@ def main(argv: list[str]) -> int:
         runtime_env = {
             "working_dir": str(ROOT),
             "excludes": ["target/", ".venv/", ".git/", "results/", "docs/", "/*.shards/"],
-            "py_modules": [],
         }
     init = {"address": args.address, "include_dashboard": False, "log_to_driver": False}
     if args.address is None and args.workers is not None:
@@ -114,8 +118,11 @@ def main(argv: list[str]) -> int:
     ray.init(**init)
 
     @ray.remote(num_cpus=args.threads)
-    def run_shard(k: int) -> tuple[int, float, str]:
-        target = shard_out(out, k, n)
+    def run_shard(k: int) -> tuple[int, float, str, dict | None]:
+        # Without a shared file system the shard is written in the task's working directory
+        # and its files travel back with the result.
+        cwd = os.getcwd() if args.working_dir else str(ROOT)
+        target = Path(cwd, "shards", shard_out(out, k, n).name) if args.working_dir else shard_out(out, k, n)
         cmd = [
             str(binary),
             "eval",
@@ -128,11 +135,13 @@ def main(argv: list[str]) -> int:
             str(target),
         ]
         t0 = time.time()
-        cwd = os.getcwd() if args.working_dir else str(ROOT)
         r = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd)
         if r.returncode != 0:
             raise RuntimeError(f"shard {k}/{n} failed ({r.returncode}):\n{r.stderr[-4000:]}")
-        return k, time.time() - t0, os.uname().nodename
+        files = None
+        if args.working_dir:
+            files = {p.name: p.read_bytes() for p in (target, episodes_of(target))}
+        return k, time.time() - t0, os.uname().nodename, files
 
     done = [shard_out(out, k, n) for k in range(1, n + 1) if shard_out(out, k, n).with_suffix(".done").exists()]
     todo = [k for k in range(1, n + 1) if shard_out(out, k, n) not in done]
@@ -142,7 +151,11 @@ def main(argv: list[str]) -> int:
     pending = [run_shard.remote(k) for k in todo]
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)
-        k, secs, node = ray.get(ready[0])
+        k, secs, node, files = ray.get(ready[0])
+        for name, data in (files or {}).items():
+            tmp = sdir / (name + ".tmp")
+            tmp.write_bytes(data)
+            tmp.replace(sdir / name)
         marker = shard_out(out, k, n).with_suffix(".done")
         marker.write_text(json.dumps({"shard": f"{k}/{n}", "seconds": secs, "node": node}) + "\n")
         done.append(shard_out(out, k, n))

@@ -157,8 +157,53 @@ fn cell_name(k: &CellKey) -> String {
     )
 }
 
-fn matches(l: &EpisodeRecord, k: &CellKey) -> bool {
-    l.world == k.0 && l.scenario == k.1 && l.policy == k.2 && l.updater == k.3 && l.seed == k.4
+fn line_key(l: &EpisodeRecord) -> CellKey {
+    (
+        l.world.clone(),
+        l.scenario.clone(),
+        l.policy.clone(),
+        l.updater.clone(),
+        l.seed,
+    )
+}
+
+/// The episodes files of the evaluation files, each read once and split by cell.
+struct CellLines<'a> {
+    files: &'a [EvalFile],
+    /// Per file: its lines by cell, or `None` when it has no episodes file.
+    read: BTreeMap<usize, Option<BTreeMap<CellKey, Vec<EpisodeRecord>>>>,
+}
+
+impl<'a> CellLines<'a> {
+    fn new(files: &'a [EvalFile]) -> Self {
+        CellLines {
+            files,
+            read: BTreeMap::new(),
+        }
+    }
+
+    /// The lines of cell `k` in file `fi` (taken: each is asked for once), `None` when that
+    /// file has no episodes file.
+    fn take(&mut self, fi: usize, k: &CellKey) -> Result<Option<Vec<EpisodeRecord>>> {
+        if !self.read.contains_key(&fi) {
+            let p = episodes::episodes_path(&self.files[fi].path);
+            let by_cell = if p.exists() {
+                let mut m: BTreeMap<CellKey, Vec<EpisodeRecord>> = BTreeMap::new();
+                for l in episodes::read_lines(&p)? {
+                    m.entry(line_key(&l)).or_default().push(l);
+                }
+                Some(m)
+            } else {
+                None
+            };
+            self.read.insert(fi, by_cell);
+        }
+        Ok(self
+            .read
+            .get_mut(&fi)
+            .and_then(Option::as_mut)
+            .map(|m| m.remove(k).unwrap_or_default()))
+    }
 }
 
 /// Merges evaluation files: records without a shard tag pass through unchanged; the shard
@@ -179,20 +224,7 @@ pub fn merge(files: &[EvalFile], partial: bool) -> Result<Merged> {
             cells.entry(k).or_default().push((fi, r));
         }
     }
-    let mut lines_cache: BTreeMap<usize, Option<Vec<EpisodeRecord>>> = BTreeMap::new();
-    let mut lines_of = |fi: usize| -> Result<Option<Vec<EpisodeRecord>>> {
-        if let Some(l) = lines_cache.get(&fi) {
-            return Ok(l.clone());
-        }
-        let p = episodes::episodes_path(&files[fi].path);
-        let l = if p.exists() {
-            Some(episodes::read_lines(&p)?)
-        } else {
-            None
-        };
-        lines_cache.insert(fi, l.clone());
-        Ok(l)
-    };
+    let mut lines = CellLines::new(files);
     let mut out = Merged::default();
     for k in &order {
         let entries = &cells[k];
@@ -211,10 +243,8 @@ pub fn merge(files: &[EvalFile], partial: bool) -> Result<Merged> {
             }
             let (fi, r) = entries[0];
             out.records.push(r.clone());
-            match lines_of(fi)? {
-                Some(lines) => {
-                    let mut mine: Vec<EpisodeRecord> =
-                        lines.into_iter().filter(|l| matches(l, k)).collect();
+            match lines.take(fi, k)? {
+                Some(mut mine) => {
                     mine.sort_by_key(|l| l.episode);
                     out.episodes.extend(mine);
                 }
@@ -232,7 +262,7 @@ pub fn merge(files: &[EvalFile], partial: bool) -> Result<Merged> {
             k,
             &sharded,
             files,
-            &mut lines_of,
+            &mut lines,
             partial,
             &mut out.episodes,
         )?);
@@ -244,7 +274,7 @@ fn merge_cell(
     k: &CellKey,
     entries: &[&(usize, &AnyRecord)],
     files: &[EvalFile],
-    lines_of: &mut impl FnMut(usize) -> Result<Option<Vec<EpisodeRecord>>>,
+    cell_lines: &mut CellLines<'_>,
     partial: bool,
     episodes_out: &mut Vec<EpisodeRecord>,
 ) -> Result<AnyRecord> {
@@ -269,7 +299,7 @@ fn merge_cell(
                 total
             )));
         }
-        let Some(file_lines) = lines_of(fi)? else {
+        let Some(mine) = cell_lines.take(fi, k)? else {
             return Err(Error::InvalidArgument(format!(
                 "cell {}: {} has no episodes file {} (the merge recomputes the rates from it)",
                 cell_name(k),
@@ -277,7 +307,6 @@ fn merge_cell(
                 episodes::episodes_path(&files[fi].path).display()
             )));
         };
-        let mine: Vec<EpisodeRecord> = file_lines.into_iter().filter(|l| matches(l, k)).collect();
         for &s in &tag.shards {
             if let Some(other) = seen.insert(s, &files[fi].path) {
                 return Err(Error::InvalidArgument(format!(
