@@ -111,7 +111,7 @@ fn main() -> safeturn::Result<()> {
                 break;
             }
             let c = pick(&mut r, &sc.car[sc.car_split[k]..sc.car_split[k + 1]]);
-            let p = pick(&mut r, &sc.ped);
+            let p = pick(&mut r, sc.ped_of(a));
             st = g.state(e, c, p);
             path.push(st);
         }

@@ -37,6 +37,10 @@ pub struct PedestrianParams {
     pub v_walk: f64,
     /// Largest spawn speed (m/s); spawn speeds are uniform in [0, v_spawn_max].
     pub v_spawn_max: f64,
+    /// Before stepping onto the road a pedestrian waits at the kerb while a vehicle is on its
+    /// crossing or would reach it sooner than this (s): the paper's time-to-collision rule
+    /// (the original's `IntelligentPedestrian`, 4.5 s).
+    pub ttc_wait: f64,
     /// Margin kept between a pedestrian's lateral offset and the crossing's edges (m).
     pub lateral_margin: f64,
 }
@@ -100,6 +104,7 @@ impl Default for Params {
             pedestrian: PedestrianParams {
                 v_walk: 1.0,
                 v_spawn_max: 2.0,
+                ttc_wait: 4.5,
                 lateral_margin: 0.5,
             },
             spawn_gap: 2.0,

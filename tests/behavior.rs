@@ -236,20 +236,45 @@ fn ped_speed(m: &Map, ego: EgoState, cars: Vec<Car>, ped: Pedestrian) -> f64 {
 }
 
 #[test]
-fn zebra_pedestrians_do_not_wait_for_approaching_cars() {
+fn pedestrians_wait_at_the_kerb_for_a_vehicle_within_the_time_to_collision() {
     let m = map();
     let p = Params::default();
     let ego = ego_at(&m, 41.0, 0.0);
-    // At the kerb of the east crossing, a WE car 12 m before it at 6 m/s: SUMO's pedestrian
-    // has the right of way and steps out.
-    for (pr, dir) in [(1.5, 1.0), (3.0, 1.0), (1.5, -1.0)] {
-        let v = ped_speed(
+    let c0 = m.crossing_by_id("C_c0").unwrap();
+    let entry = m.crossings[c0].road_start;
+    let at_kerb = entry - m.vtypes.ped.length / 2.0;
+    // At the kerb of the east crossing, a WE car 12 m before it at 6 m/s (2 s away): the
+    // paper's pedestrian waits; the same car at 2 m/s (6 s) or standing lets it go, and one
+    // already on the road walks on whatever approaches (SUMO's zebra).
+    let speed = |car_v: f64, progress: f64, dir: f64| {
+        ped_speed(
             &m,
             ego,
-            vec![car_on(&m, "WE", 41.0, 6.0, true)],
-            ped_on(&m, "C_c0", pr, dir),
+            vec![car_on(&m, "WE", 41.0, car_v, true)],
+            ped_on(&m, "C_c0", progress, dir),
+        )
+    };
+    assert_eq!(speed(6.0, at_kerb, 1.0), 0.0, "waits at the kerb");
+    let approach = speed(6.0, at_kerb - 0.05, 1.0);
+    assert!(
+        (approach - 0.5).abs() < 1e-9,
+        "walks to the kerb: {approach}"
+    );
+    assert_eq!(speed(2.0, at_kerb, 1.0), p.pedestrian.v_walk);
+    assert_eq!(speed(0.0, at_kerb, 1.0), p.pedestrian.v_walk);
+    assert_eq!(speed(6.0, entry + 0.5, 1.0), p.pedestrian.v_walk);
+    // The ego counts as any vehicle: driving towards the south crossing, it holds a pedestrian
+    // at either kerb; standing at its line it does not.
+    let line = m.ego().stop_line_s;
+    let c1 = m.crossing_by_id("C_c1").unwrap();
+    let kerb1 = m.crossings[c1].road_start - m.vtypes.ped.length / 2.0;
+    for dir in [1.0, -1.0] {
+        let ped = ped_on(&m, "C_c1", kerb1, dir);
+        assert_eq!(ped_speed(&m, ego_at(&m, line - 2.0, 2.0), vec![], ped), 0.0);
+        assert_eq!(
+            ped_speed(&m, ego_at(&m, line - 2.0, 0.0), vec![], ped),
+            p.pedestrian.v_walk
         );
-        assert_eq!(v, p.pedestrian.v_walk);
     }
 }
 
@@ -290,13 +315,17 @@ fn pedestrians_stop_for_a_vehicle_standing_on_the_crossing_as_in_sumo() {
         0.0,
         "waits at the kerb"
     );
-    // d = 0.8 and d = 0 (the stop line): not registered, both walk (SUMO: "free" or "HIT");
-    // d = 6, the rear 2 m onto the crossing: no longer (SUMO: the westbound one walks into it).
+    // d = 0.8 and d = 6 (the rear 2 m onto the crossing): not registered, so one on the road
+    // walks on (SUMO: "free" or "HIT"), and one at the kerb waits by the paper's decision (a
+    // vehicle on the crossing); d = 0, a standing ego with its front on the stop line, is not
+    // on the crossing: both walk.
     for d in [0.0, 0.8, 6.0] {
-        assert_eq!(
-            ped_speed(&m, ego_front(d), vec![], west_near),
-            p.pedestrian.v_walk
-        );
+        let kerb = ped_speed(&m, ego_front(d), vec![], west_near);
+        if d == 0.0 {
+            assert_eq!(kerb, p.pedestrian.v_walk);
+        } else {
+            assert_eq!(kerb, 0.0, "d {d}");
+        }
         assert_eq!(
             ped_speed(&m, ego_front(d), vec![], close),
             p.pedestrian.v_walk
@@ -390,10 +419,27 @@ fn car_yields_to_a_crossing_pedestrian() {
         crossing < -1.5,
         "brakes for a pedestrian on the crossing: {crossing}"
     );
+    // One at the kerb waits for the car 2.3 s away (the paper's pedestrian), so it drives on.
     let approaching = accel(vec![ped_on(&m, "C_c0", 0.5, -1.0)]);
     assert!(
-        approaching < -1.5,
-        "and for one about to cross: {approaching}"
+        approaching >= 0.0,
+        "not for one letting it pass: {approaching}"
+    );
+    // A car 8 m before the crossing at 1.5 m/s (5.3 s away): the pedestrian is about to cross,
+    // and the car plans its stop before the crossing (IDM towards the stop point).
+    let slow = |peds: Vec<Pedestrian>| {
+        let sc = scene(
+            ego_at(&m, 41.0, 0.0),
+            vec![car_on(&m, "EW", 33.0, 1.5, true)],
+            peds,
+        );
+        let idx = SceneIndex::new(&m, &sc);
+        driver_accel(&m, &p, &p.car, &sc, &idx, Agent::Car(0))
+    };
+    let (free_slow, about) = (slow(vec![]), slow(vec![ped_on(&m, "C_c0", 0.5, -1.0)]));
+    assert!(
+        about < free_slow - 0.1,
+        "plans to stop for one about to cross: {about} (free road {free_slow})"
     );
     let done = accel(vec![ped_on(&m, "C_c0", 9.0, 1.0)]);
     assert!(done >= 0.0, "not for one who has crossed: {done}");

@@ -53,19 +53,17 @@ fn transition_rows_sum_to_one() {
         }
         m.successors(st, &mut sc);
         let car: f64 = sc.car.iter().map(|x| x.1).sum();
-        let ped: f64 = sc.ped.iter().map(|x| x.1).sum();
-        assert!(
-            (car - 1.0).abs() < 1e-9 && (ped - 1.0).abs() < 1e-9,
-            "state {st}: {car} {ped}"
-        );
+        assert!((car - 1.0).abs() < 1e-9, "state {st}: {car}");
         for a in 0..4 {
             let ego: f64 = sc.ego[a].iter().map(|x| x.1).sum();
+            let ped: f64 = sc.ped_of(a).iter().map(|x| x.1).sum();
             assert!((ego - 1.0).abs() < 1e-9, "state {st} action {a}: {ego}");
+            assert!((ped - 1.0).abs() < 1e-9, "state {st} action {a}: {ped}");
             assert!(
                 sc.ego[a]
                     .iter()
                     .chain(&sc.car)
-                    .chain(&sc.ped)
+                    .chain(sc.ped_of(a))
                     .all(|x| x.1 > 0.0)
             );
         }
@@ -503,5 +501,33 @@ fn certified_solve_is_the_same_for_any_thread_count() {
     assert_eq!(
         (a.stats.sweeps, a.stats.verify_sweeps, a.stats.gap),
         (b.stats.sweeps, b.stats.verify_sweeps, b.stats.gap)
+    );
+}
+
+#[test]
+fn a_pedestrian_short_of_the_kerb_is_held_by_an_ego_starting_from_its_line() {
+    // The world's pedestrians decide every 0.1 s: one walking to the south crossing's kerb
+    // sees the ego move after its first step and waits there (`behavior::kerb_wait`), so in
+    // the model the accelerating action moves it less far than the others.
+    let (_, m) = model(Resolution::COARSE, 0.1, 0.1);
+    let mut sc = Scratch::default();
+    let (mut go_states, mut slower) = (0, 0);
+    for st in 0..m.n_states() {
+        if m.terminal_value(st).is_some() {
+            continue;
+        }
+        m.successors(st, &mut sc);
+        if !sc.go.iter().any(|&g| g) {
+            continue;
+        }
+        go_states += 1;
+        let mean = |peds: &[(usize, f64)]| peds.iter().map(|&(p, w)| p as f64 * w).sum::<f64>();
+        if mean(sc.ped_of(3)) != mean(sc.ped_of(0)) {
+            slower += 1;
+        }
+    }
+    assert!(
+        go_states > 0 && slower > 0,
+        "{go_states} states, {slower} differ"
     );
 }

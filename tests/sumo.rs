@@ -659,6 +659,67 @@ fn pedestrians_wait_at_the_kerb_for_an_ego_standing_on_the_crossing() {
 }
 
 #[test]
+fn pedestrians_at_the_kerb_let_an_approaching_ego_pass_then_cross() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    let map = Map::load_default().unwrap();
+    let c1 = map.crossing_by_id("C_c1").unwrap();
+    // The paper's crossing decision, imposed on SUMO's persons: a pedestrian who reaches the
+    // south crossing's kerb while the ego drives over it (on it, or within 4.5 s) waits there
+    // and crosses once the ego has left; nobody is hit, in both directions.
+    for dir in [-1.0, 1.0] {
+        let mut w = world(empty(), SumoOptions::default());
+        w.reset(6).unwrap();
+        w.add_pedestrian(c1, dir).unwrap();
+        w.advance(0.0).unwrap();
+        let mut waited = 0;
+        let mut crossed = false;
+        for _ in 0..250 {
+            let (s, v) = (w.scene().ego.s, w.scene().ego.speed);
+            // Over the crossing at 3 m/s, then stop well past the junction.
+            let a = if s > 65.0 {
+                if v > 0.0 { -4.0 } else { 0.0 }
+            } else if v < 3.0 {
+                2.0
+            } else {
+                0.0
+            };
+            w.advance(a).unwrap();
+            let on_road = w.scene().pedestrians.iter().any(|p| p.pos.x.abs() < 2.5);
+            let ego_over = ego_over_c1(&map, w.scene().ego.s);
+            assert!(
+                !(on_road && ego_over),
+                "the pedestrian (dir {dir}) stepped onto the road in front of the ego"
+            );
+            if w.scene().pedestrians.iter().any(|p| p.speed < 0.05) && ego_over {
+                waited += 1;
+            }
+            crossed |= on_road && !ego_over;
+        }
+        assert_eq!(w.stats().sumo_collisions, 0, "dir {dir}");
+        assert!(waited > 0, "it waited at the kerb (dir {dir})");
+        assert!(crossed, "and crossed after the ego (dir {dir})");
+        assert!(w.stats().held_person_steps > 0);
+    }
+}
+
+/// Whether the ego at arc length `s` covers the south crossing (front past its near edge, rear
+/// not past its far edge).
+fn ego_over_c1(map: &Map, s: f64) -> bool {
+    let c1 = map.crossing_by_id("C_c1").unwrap();
+    let rc = map
+        .ego()
+        .crossings
+        .iter()
+        .find(|rc| rc.crossing == c1)
+        .unwrap();
+    let half = map.vtypes.car.length / 2.0;
+    s + half > rc.s - rc.half_extent && s - half < rc.s + rc.half_extent
+}
+
+#[test]
 fn a_sumo_car_waits_for_the_ego_on_the_junction_and_spares_its_rear_corner() {
     if !sumo_installed() {
         return;

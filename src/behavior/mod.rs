@@ -201,7 +201,7 @@ pub fn driver_accel(
                     && route
                         .crossings
                         .iter()
-                        .any(|rc| pedestrian_pending(map, scene, rc.crossing)));
+                        .any(|rc| pedestrian_pending(map, params, scene, idx, rc.crossing)));
             if hold && !committed {
                 a = a.min(stop_accel(driver, me.v, route.stop_line_s - front));
             }
@@ -227,20 +227,37 @@ pub fn driver_accel(
         if front > near_edge {
             continue; // committed: already on or past the crossing
         }
-        if pedestrian_pending(map, scene, rc.crossing) {
+        if pedestrian_pending(map, params, scene, idx, rc.crossing) {
             a = a.min(stop_accel(driver, me.v, near_edge - front));
         }
     }
     a.clamp(-driver.d_max, driver.a_max)
 }
 
-/// Whether a pedestrian is on crossing `k` (sidewalk approach included) and has not yet left
-/// its road part.
-fn pedestrian_pending(map: &Map, scene: &Scene, k: usize) -> bool {
+/// Whether a pedestrian is on crossing `k` (sidewalk approach included), has not yet left its
+/// road part, and is not waiting at the kerb for a vehicle ([`kerb_wait`]): one who lets a
+/// vehicle pass is not about to cross (SUMO's drivers do not yield to a person standing at
+/// the kerb either).
+fn pedestrian_pending(
+    map: &Map,
+    params: &Params,
+    scene: &Scene,
+    idx: &SceneIndex,
+    k: usize,
+) -> bool {
     let crossing = &map.crossings[k];
+    let mut waits = None;
     scene.pedestrians.iter().any(|p| {
         p.on.is_some_and(|on| {
-            on.crossing == k && progress(crossing, on.s, on.dir).0 < crossing_exit(crossing, on.dir)
+            if on.crossing != k {
+                return false;
+            }
+            let prog = progress(crossing, on.s, on.dir).0;
+            if prog >= crossing_exit(crossing, on.dir) {
+                return false;
+            }
+            !before_kerb(prog, kerb_progress(map, crossing, on.dir))
+                || !*waits.get_or_insert_with(|| kerb_wait(map, params, idx, k))
         })
     })
 }
@@ -485,15 +502,75 @@ fn crossing_entry(c: &crate::map::Crossing, dir: f64) -> f64 {
     }
 }
 
-/// Walking speed a pedestrian chooses, as SUMO's striping pedestrians at a zebra (priority)
-/// crossing (sumo-behaviour-notes §3): they have the right of way and walk at the walking
-/// speed whatever approaches. A vehicle counts only once it stands on the crossing with its
-/// front at least [`PED_VEHICLE_GAP`] short of where its route meets the crossing's centre line
-/// (and its rear not that far past it); it is then an obstacle across the whole crossing
-/// width, over its own extent along the crossing. A pedestrian who has not stepped onto the road
-/// waits at the kerb (in both directions, as SUMO's); one on the road stops [`PED_VEHICLE_GAP`]
-/// before it. Short of that threshold, or once the vehicle's rear is that far past the centre
-/// line, the pedestrian walks on, into the vehicle if it is in the way.
+/// How far onto a crossing (m past its near edge) a vehicle's front must be to count as on
+/// it for [`kerb_wait`]: a front bumper on the stop line is not.
+const ON_CROSSING_TOLERANCE: f64 = 0.1;
+
+/// The paper's crossing decision (the original's `IntelligentPedestrian`): a pedestrian who has
+/// not stepped onto the road of crossing `k` waits at the kerb while a vehicle whose route
+/// crosses it is on the crossing, or moves towards it and would reach its near edge within
+/// `ttc_wait` at its current speed. The ego counts as any vehicle.
+pub fn kerb_wait(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool {
+    let ttc = params.pedestrian.ttc_wait;
+    idx.vehicles.iter().any(|o| {
+        o.routes.iter().any(|m| {
+            map.routes[m.route].crossings.iter().any(|rc| {
+                if rc.crossing != k {
+                    return false;
+                }
+                let (front, rear) = (m.s + o.length / 2.0, m.s - o.length / 2.0);
+                let (near, far) = (rc.s - rc.half_extent, rc.s + rc.half_extent);
+                if front > near + ON_CROSSING_TOLERANCE {
+                    return rear < far;
+                }
+                o.speed > 0.0 && (near - front) < ttc * o.speed
+            })
+        })
+    })
+}
+
+/// The speed that brings a pedestrian who has not stepped onto the road to its kerb and holds
+/// it there, when [`kerb_wait`] says it waits; `None` when it walks (or is on the road or past
+/// it). SUMO's zebra pedestrians have no such decision; the SUMO world imposes this one as a
+/// speed cap.
+pub fn kerb_hold_speed(
+    map: &Map,
+    params: &Params,
+    scene: &Scene,
+    idx: &SceneIndex,
+    ped: usize,
+) -> Option<f64> {
+    let on = scene.pedestrians[ped].on?;
+    let c = &map.crossings[on.crossing];
+    let prog = progress(c, on.s, on.dir).0;
+    let kerb = kerb_progress(map, c, on.dir);
+    if !before_kerb(prog, kerb) || !kerb_wait(map, params, idx, on.crossing) {
+        return None;
+    }
+    Some(((kerb - prog) / params.dt).clamp(0.0, params.pedestrian.v_walk))
+}
+
+/// Walking progress at which a pedestrian's box reaches the road: where it waits at the kerb.
+fn kerb_progress(map: &Map, c: &crate::map::Crossing, dir: f64) -> f64 {
+    crossing_entry(c, dir) - map.vtypes.ped.length / 2.0
+}
+
+/// Whether a pedestrian at `prog` has not stepped past the kerb point `kerb`; one past it has
+/// decided to cross and walks on.
+fn before_kerb(prog: f64, kerb: f64) -> bool {
+    prog <= kerb + 1e-9
+}
+
+/// Walking speed a pedestrian chooses. Before stepping onto the road it decides as the paper's
+/// pedestrians ([`kerb_wait`]). On the road it behaves as SUMO's striping pedestrians at a
+/// zebra (priority) crossing (sumo-behaviour-notes §3): they have the right of way and walk at
+/// the walking speed whatever approaches. A vehicle counts only once it stands on the crossing
+/// with its front at least [`PED_VEHICLE_GAP`] short of where its route meets the crossing's
+/// centre line (and its rear not that far past it); it is then an obstacle across the whole
+/// crossing width, over its own extent along the crossing. A pedestrian who has not stepped
+/// onto the road waits at the kerb (in both directions, as SUMO's); one on the road stops
+/// [`PED_VEHICLE_GAP`] before it. Short of that threshold, or once the vehicle's rear is that
+/// far past the centre line, the pedestrian walks on, into the vehicle if it is in the way.
 pub fn pedestrian_speed(
     map: &Map,
     params: &Params,
@@ -506,6 +583,9 @@ pub fn pedestrian_speed(
     let Some(on) = p.on else {
         return pp.v_walk;
     };
+    if let Some(v) = kerb_hold_speed(map, params, scene, idx, ped) {
+        return v;
+    }
     let c = &map.crossings[on.crossing];
     let (prog, len) = progress(c, on.s, on.dir);
     if prog >= crossing_exit(c, on.dir) {

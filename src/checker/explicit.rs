@@ -253,7 +253,7 @@ pub fn export_reachable(model: &Model, initial: &[usize]) -> (ExplicitMdp, Vec<u
                 }
                 for &(e, we) in &sc.ego[a] {
                     for &(c, wc) in outcome {
-                        for &(p, wp) in &sc.ped {
+                        for &(p, wp) in sc.ped_of(a) {
                             *dist.entry(g.state(e, c, p)).or_insert(0.0) += we * wc * wp;
                         }
                     }

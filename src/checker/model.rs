@@ -78,6 +78,11 @@ pub struct Model {
     /// Per state: the car's rule-based acceleration and the pedestrian's speed.
     car_accel: Vec<f32>,
     ped_speed: Vec<f32>,
+    /// Per state with the ego at rest: the pedestrian's mean speed over the model step when the
+    /// ego starts moving (an accelerating action). The world's pedestrians decide every 0.1 s:
+    /// they see the standing ego for the first simulation step, then a moving one, which may
+    /// hold them at the kerb ([`crate::behavior::kerb_wait`]). Elsewhere equal to `ped_speed`.
+    ped_speed_go: Vec<f32>,
     /// Collision of ego index × car index, and ego index × pedestrian index.
     coll_car: Vec<bool>,
     coll_ped: Vec<bool>,
@@ -101,7 +106,18 @@ pub struct Scratch {
     /// Which (action, outcome) pairs collide during the step (see `Model::swept`).
     pub swept: u16,
     pub ped: Vec<(usize, f64)>,
-    w_cache: Vec<(usize, u16, f64, f64)>,
+    /// The pedestrian's successors when the ego starts from rest (see `Model::ped_speed_go`),
+    /// used by the actions flagged in `go`.
+    pub ped_go: Vec<(usize, f64)>,
+    pub go: [bool; 4],
+    w_cache: Vec<(usize, u16, bool, f64, f64)>,
+}
+
+impl Scratch {
+    /// The pedestrian's successor distribution under ego action `a`.
+    pub fn ped_of(&self, a: usize) -> &[(usize, f64)] {
+        if self.go[a] { &self.ped_go } else { &self.ped }
+    }
 }
 
 impl Model {
@@ -122,11 +138,15 @@ impl Model {
         let chunk = 4096;
         let mut car_accel = vec![0f32; n];
         let mut ped_speed = vec![0f32; n];
+        let mut ped_speed_go = vec![0f32; n];
+        let substeps = checker.steps_per_model_step(params.dt);
+        let go_accel = params.ego_actions.iter().fold(0.0f64, |m, &a| m.max(a));
         car_accel
             .par_chunks_mut(chunk)
             .zip(ped_speed.par_chunks_mut(chunk))
+            .zip(ped_speed_go.par_chunks_mut(chunk))
             .enumerate()
-            .for_each(|(ci, (ca, ps))| {
+            .for_each(|(ci, ((ca, ps), pg))| {
                 for k in 0..ca.len() {
                     let st = ci * chunk + k;
                     let scene = scene_of(map, &grid, &grid.decode(st));
@@ -142,7 +162,14 @@ impl Model {
                         ) as f32;
                     }
                     if !scene.pedestrians.is_empty() {
-                        ps[k] = pedestrian_speed(map, &model_params, &scene, &idx, 0) as f32;
+                        let v = pedestrian_speed(map, &model_params, &scene, &idx, 0);
+                        ps[k] = v as f32;
+                        pg[k] = if scene.ego.speed == 0.0 && go_accel > 0.0 && substeps > 1 {
+                            ped_speed_when_ego_starts(map, params, &scene, substeps, go_accel)
+                                as f32
+                        } else {
+                            v as f32
+                        };
                     }
                 }
                 progress.inc(ca.len() as u64);
@@ -231,6 +258,7 @@ impl Model {
             model_params,
             car_accel,
             ped_speed,
+            ped_speed_go,
             coll_car,
             coll_ped,
             car_birth,
@@ -318,18 +346,38 @@ impl Model {
             sc.car_split.push(sc.car.len());
         }
         sc.ped.clear();
+        sc.ped_go.clear();
+        sc.go = [false; 4];
         match d.ped {
             None => sc.ped.extend_from_slice(&self.ped_birth),
             Some((k, dir, is)) => {
                 let axis = &g.ped_s[2 * k + dir];
                 let sign = if dir == 0 { 1.0 } else { -1.0 };
-                let s = axis.value(is) + sign * f64::from(self.ped_speed[st]) * dt;
-                if s < axis.lo - 1e-9 || s > axis.hi + 1e-9 {
-                    sc.ped.push((g.ped_absent(), 1.0));
-                } else {
-                    g.ped_weights(k, dir, s, 1.0, &mut sc.ped);
+                let push = |speed: f32, out: &mut Vec<(usize, f64)>| {
+                    let s = axis.value(is) + sign * f64::from(speed) * dt;
+                    if s < axis.lo - 1e-9 || s > axis.hi + 1e-9 {
+                        out.push((g.ped_absent(), 1.0));
+                    } else {
+                        g.ped_weights(k, dir, s, 1.0, out);
+                    }
+                };
+                push(self.ped_speed[st], &mut sc.ped);
+                if self.ped_speed_go[st] != self.ped_speed[st] {
+                    push(self.ped_speed_go[st], &mut sc.ped_go);
+                    for (a, go) in sc.go.iter_mut().enumerate() {
+                        *go = self.params.ego_actions[a] > 0.0;
+                    }
                 }
             }
+        }
+    }
+
+    /// The pedestrian's speed in state `st` under ego action `a`.
+    fn ped_speed_under(&self, st: usize, a: usize) -> f32 {
+        if self.params.ego_actions[a] > 0.0 {
+            self.ped_speed_go[st]
+        } else {
+            self.ped_speed[st]
         }
     }
 
@@ -372,8 +420,13 @@ impl Model {
             let mask = (sc.swept >> (3 * a)) & 0b111;
             let (mut total, mut stay) = (0.0, 0.0);
             for &(e, we) in &sc.ego[a] {
-                let (w, s) = match sc.w_cache.iter().find(|(k, m, _, _)| *k == e && *m == mask) {
-                    Some(&(_, _, w, s)) => (w, s),
+                let go = sc.go[a];
+                let (w, s) = match sc
+                    .w_cache
+                    .iter()
+                    .find(|(k, m, g, _, _)| *k == e && *m == mask && *g == go)
+                {
+                    Some(&(_, _, _, w, s)) => (w, s),
                     None => {
                         let (mut w, mut s) = (0.0, 0.0);
                         let base = e * g.n_car;
@@ -383,7 +436,7 @@ impl Model {
                             }
                             for &(c, wc) in &sc.car[sc.car_split[k]..sc.car_split[k + 1]] {
                                 let row = (base + c) * g.n_ped;
-                                for &(p, wp) in &sc.ped {
+                                for &(p, wp) in sc.ped_of(a) {
                                     if row + p == st {
                                         s += wc * wp;
                                     } else {
@@ -392,7 +445,7 @@ impl Model {
                                 }
                             }
                         }
-                        sc.w_cache.push((e, mask, w, s));
+                        sc.w_cache.push((e, mask, go, w, s));
                         (w, s)
                     }
                 };
@@ -435,7 +488,8 @@ impl Model {
         let ped = d.ped.map(|(k, dir, is)| {
             let s0 = g.ped_s[2 * k + dir].value(is);
             let sign = if dir == 0 { 1.0 } else { -1.0 };
-            (k, s0, s0 + sign * f64::from(self.ped_speed[st]) * dt)
+            let end = |a: usize| s0 + sign * f64::from(self.ped_speed_under(st, a)) * dt;
+            (k, s0, [end(0), end(1), end(2), end(3)])
         });
         let n_out = car.first().map_or(1, |c| c.2.len());
         // Nothing can be hit that is farther than both motions plus both half-diagonals.
@@ -475,7 +529,7 @@ impl Model {
                         ))
                     });
                     let ped_hit = ped.is_some_and(|(c, s0, s1)| {
-                        let (p, h) = map.crossings[c].path.to_world(s0 + f * (s1 - s0), 0.0);
+                        let (p, h) = map.crossings[c].path.to_world(s0 + f * (s1[a] - s0), 0.0);
                         let (l, w) = ped_boxes[c];
                         ego.overlaps(&OrientedBox::new(p, h, l, w))
                     });
@@ -492,6 +546,38 @@ impl Model {
     pub fn model_params(&self) -> &Params {
         &self.model_params
     }
+}
+
+/// The pedestrian's mean speed over one model step of `steps` simulation steps (`params.dt`
+/// each) when the standing ego of `scene` starts with acceleration `accel`. The world's
+/// pedestrians decide every simulation step, so the step is walked through: each sub-step the
+/// pedestrian chooses its speed seeing the ego at its speed then (standing at the first), and
+/// may be held at the kerb once the ego approaches fast enough ([`crate::behavior::kerb_wait`]).
+fn ped_speed_when_ego_starts(
+    map: &Map,
+    params: &Params,
+    scene: &Scene,
+    steps: u32,
+    accel: f64,
+) -> f64 {
+    let mut sc = scene.clone();
+    let (s0, dt) = (scene.ego.s, params.dt);
+    let mut walked = 0.0;
+    for j in 0..steps {
+        let t = f64::from(j) * dt;
+        sc.ego.speed = accel * t;
+        sc.ego.s = s0 + 0.5 * accel * t * t;
+        (sc.ego.pos, sc.ego.heading) = map.ego().pose(sc.ego.s);
+        let idx = SceneIndex::new(map, &sc);
+        let v = pedestrian_speed(map, params, &sc, &idx, 0);
+        walked += v * dt;
+        let p = &mut sc.pedestrians[0];
+        if let Some(on) = p.on.as_mut() {
+            on.s += on.dir * v * dt;
+            p.pos = map.crossings[on.crossing].path.to_world(on.s, on.t).0;
+        }
+    }
+    walked / (f64::from(steps) * dt)
 }
 
 /// The continuous scene of a grid state (the pedestrian on its crossing's centre line).

@@ -558,7 +558,7 @@ fn upper_sweep<B: Bellman>(
 #[derive(Default)]
 pub struct ModelScratch {
     sc: Scratch,
-    cache: Vec<(usize, u16, Cell)>,
+    cache: Vec<(usize, u16, bool, Cell)>,
 }
 
 #[derive(Clone, Copy, Default)]
@@ -597,9 +597,14 @@ impl Bellman for Model {
                 uniform: true,
                 ..Act::default()
             };
+            let go = sc.go[a];
             for &(e, we) in &sc.ego[a] {
-                let cell = match ws.cache.iter().find(|(k, mk, _)| *k == e && *mk == mask) {
-                    Some(&(_, _, c)) => c,
+                let cell = match ws
+                    .cache
+                    .iter()
+                    .find(|(k, mk, g, _)| *k == e && *mk == mask && *g == go)
+                {
+                    Some(&(_, _, _, c)) => c,
                     None => {
                         let mut c = Cell {
                             uniform: true,
@@ -610,7 +615,7 @@ impl Bellman for Model {
                             let outcome = &sc.car[sc.car_split[k]..sc.car_split[k + 1]];
                             if mask & (1 << k) != 0 {
                                 // This outcome collides on the way.
-                                let pm: f64 = sc.ped.iter().map(|x| x.1).sum();
+                                let pm: f64 = sc.ped_of(a).iter().map(|x| x.1).sum();
                                 for &(_, wc) in outcome {
                                     c.m += wc * pm;
                                     c.terms += 1;
@@ -620,7 +625,7 @@ impl Bellman for Model {
                             }
                             for &(cc, wc) in outcome {
                                 let row = (base + cc) * g.n_ped;
-                                for &(p, wp) in &sc.ped {
+                                for &(p, wp) in sc.ped_of(a) {
                                     let t = row + p;
                                     if t == st {
                                         c.p += wc * wp;
@@ -634,7 +639,7 @@ impl Bellman for Model {
                                 }
                             }
                         }
-                        ws.cache.push((e, mask, c));
+                        ws.cache.push((e, mask, go, c));
                         c
                     }
                 };
@@ -671,14 +676,18 @@ impl Bellman for Model {
             if (0..n_out).any(|k| mask & (1 << k) != 0) || !keeps(sc, a) {
                 continue;
             }
-            if let Some(i) = firsts.iter().position(|&b| sc.ego[b] == sc.ego[a]) {
+            if let Some(i) = firsts
+                .iter()
+                .position(|&b| sc.ego[b] == sc.ego[a] && sc.go[b] == sc.go[a])
+            {
                 out[i].0 |= 1 << a;
                 continue;
             }
-            let mut succ = Vec::with_capacity(sc.ego[a].len() * sc.car.len() * sc.ped.len());
+            let peds = sc.ped_of(a);
+            let mut succ = Vec::with_capacity(sc.ego[a].len() * sc.car.len() * peds.len());
             for &(e, _) in &sc.ego[a] {
                 for &(c, _) in &sc.car {
-                    for &(p, _) in &sc.ped {
+                    for &(p, _) in peds {
                         succ.push(g.state(e, c, p));
                     }
                 }

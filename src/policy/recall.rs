@@ -15,6 +15,8 @@ pub struct Recall {
     pub horizon: u32,
     cars: Vec<(Car, u32)>,
     pedestrians: Vec<(Pedestrian, u32)>,
+    /// Observations recorded since the last reset.
+    observed: u32,
 }
 
 impl Recall {
@@ -28,10 +30,25 @@ impl Recall {
     pub fn reset(&mut self) {
         self.cars.clear();
         self.pedestrians.clear();
+        self.observed = 0;
+    }
+
+    /// Whether a full window of observations (`horizon` steps) has been recorded since the
+    /// episode began: only then is a road user missed at every one of them as unlikely as the
+    /// recall assumes (0.1^horizon with the noisy sensor's 10 % misses).
+    pub fn warm(&self) -> bool {
+        self.observed >= self.horizon
+    }
+
+    /// The action that keeps a standing ego standing while the recall is not [`Recall::warm`];
+    /// `None` once it is, or when the ego moves (then the shield decides as always).
+    pub fn warm_up_action(&self, params: &crate::params::Params, belief: &Belief) -> Option<usize> {
+        (!self.warm() && belief.most_likely().ego.speed == 0.0).then(|| params.nearest_action(0.0))
     }
 
     /// Records this step's belief (every step).
     pub fn update(&mut self, belief: &Belief) {
+        self.observed = self.observed.saturating_add(1);
         for e in self.cars.iter_mut() {
             e.1 += 1;
         }

@@ -204,6 +204,9 @@ impl Policy for DecomposedQ {
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
         if let Some(r) = &mut self.recall {
             r.update(belief);
+            if let Some(a) = r.warm_up_action(params, belief) {
+                return a;
+            }
         }
         let mut hold = self.hold;
         let mut recalled = None;

@@ -79,6 +79,9 @@ impl Policy for SafeRuleBased {
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
         self.recall.update(belief);
+        if let Some(a) = self.recall.warm_up_action(params, belief) {
+            return a;
+        }
         let mut hold = self.hold;
         let mut recalled = None;
         if let (Some(a), HoldMode::Interruptible) = (hold.held(), self.hold_mode) {

@@ -76,6 +76,8 @@ pub trait SumoApi {
         arrival_pos: f64,
         speed: f64,
     ) -> Result<()>;
+    /// A person's walking speed from now on (`person.setSpeed`; 0 holds it where it is).
+    fn person_set_speed(&self, id: &str, v: f64) -> Result<()>;
     /// Every vehicle's and person's pose and the odometer of `ego`; vehicles for which `skip`
     /// holds are listed without a pose.
     fn read_all(&self, ego: &str, skip: &dyn Fn(&str) -> bool) -> Result<StepState>;

@@ -106,6 +106,7 @@ pub struct Sumo {
     per_pos: Py<PyAny>,
     per_angle: Py<PyAny>,
     per_speed: Py<PyAny>,
+    per_set_speed: Py<PyAny>,
 }
 
 impl Sumo {
@@ -159,6 +160,7 @@ impl Sumo {
                 per_pos: get("person.getPosition")?,
                 per_angle: get("person.getAngle")?,
                 per_speed: get("person.getSpeed")?,
+                per_set_speed: get("person.setSpeed")?,
                 module: module.into_any().unbind(),
                 backend,
             })
@@ -302,6 +304,16 @@ impl Sumo {
                 .call1((id, v))
                 .map(|_| ())
                 .map_err(|e| err(py, "setSpeed", e))
+        })
+    }
+
+    pub fn person_set_speed(&self, id: &str, v: f64) -> Result<()> {
+        Python::attach(|py| {
+            self.per_set_speed
+                .bind(py)
+                .call1((id, v))
+                .map(|_| ())
+                .map_err(|e| err(py, "person.setSpeed", e))
         })
     }
 
@@ -522,6 +534,9 @@ impl SumoApi for Sumo {
     }
     fn vehicle_set_previous_speed(&self, id: &str, v: f64) -> Result<()> {
         Sumo::vehicle_set_previous_speed(self, id, v)
+    }
+    fn person_set_speed(&self, id: &str, v: f64) -> Result<()> {
+        Sumo::person_set_speed(self, id, v)
     }
     fn vehicle_set_speed_mode(&self, id: &str, mode: i32) -> Result<()> {
         Sumo::vehicle_set_speed_mode(self, id, mode)

@@ -26,6 +26,7 @@ unsafe extern "C" {
     ) -> c_int;
     fn st_vehicle_set_speed(id: *const c_char, v: f64) -> c_int;
     fn st_vehicle_set_previous_speed(id: *const c_char, v: f64) -> c_int;
+    fn st_person_set_speed(id: *const c_char, v: f64) -> c_int;
     fn st_vehicle_set_speed_mode(id: *const c_char, mode: c_int) -> c_int;
     fn st_vehicle_take_control(id: *const c_char) -> c_int;
     fn st_vtype(vtype: *const c_char, decel: *mut f64, min_gap: *mut f64) -> c_int;
@@ -215,6 +216,15 @@ impl SumoApi for SumoCpp {
         check(
             unsafe { st_vehicle_set_previous_speed(i.as_ptr(), v) },
             "setPreviousSpeed",
+        )
+    }
+
+    fn person_set_speed(&self, id: &str, v: f64) -> Result<()> {
+        let i = cs(id)?;
+        // SAFETY: pointer alive for the call.
+        check(
+            unsafe { st_person_set_speed(i.as_ptr(), v) },
+            "person.setSpeed",
         )
     }
 

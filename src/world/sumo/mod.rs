@@ -108,6 +108,8 @@ pub struct SumoStats {
     pub skipped_in_junction: u64,
     /// Car-steps under the hold of [`SumoWorld::hold_cars_out_of_occupied_zones`].
     pub held_car_steps: u64,
+    /// Person-steps under the hold of [`SumoWorld::hold_pedestrians_at_kerb`].
+    pub held_person_steps: u64,
     /// Cars drawn with their front closer to the stop line than SUMO inserts (minGap + 0.5 m)
     /// or past it, inserted that far back instead.
     pub moved_back: u64,
@@ -172,6 +174,8 @@ pub struct SumoWorld {
     gone: std::collections::HashSet<String>,
     /// Cars under a speed command that keeps them out of a conflict zone the ego occupies.
     held: std::collections::HashSet<String>,
+    /// Persons held at their kerb by the paper's crossing decision.
+    held_persons: std::collections::HashSet<String>,
     /// The ego speed last sent to SUMO (a speed command holds until changed).
     commanded: f64,
     /// Each person's id, crossing and walking direction (+1 along the map's crossing path).
@@ -256,6 +260,7 @@ impl SumoWorld {
             cars: HashMap::new(),
             gone: Default::default(),
             held: Default::default(),
+            held_persons: Default::default(),
             commanded: -1.0,
             persons: HashMap::new(),
             pending: vec![],
@@ -807,6 +812,7 @@ impl SumoWorld {
             self.commanded = v;
         }
         self.hold_cars_out_of_occupied_zones()?;
+        self.hold_pedestrians_at_kerb()?;
         spawn::births(self)?;
         self.sumo_step()?;
         self.scene.step += 1;
@@ -861,6 +867,51 @@ impl SumoWorld {
     }
 }
 
+impl SumoWorld {
+    /// The paper's crossing decision on SUMO's persons, which have none (a zebra pedestrian
+    /// walks whatever approaches, sumo-behaviour-notes §5): a person who has not stepped onto
+    /// the road walks at most at the speed that brings it to its kerb and holds it there while
+    /// [`crate::behavior::kerb_hold_speed`] says it waits, exactly the mirror's pedestrian;
+    /// its walking speed comes back when the rule lets it go.
+    fn hold_pedestrians_at_kerb(&mut self) -> Result<()> {
+        let map = self.map.clone();
+        let idx = crate::behavior::SceneIndex::new(&map, &self.scene);
+        let names: HashMap<EntityId, &String> = self
+            .persons
+            .iter()
+            .map(|(pid, &(id, ..))| (id, pid))
+            .collect();
+        let mut held = std::collections::HashSet::new();
+        for (k, p) in self.scene.pedestrians.iter().enumerate() {
+            let Some(&pid) = names.get(&p.id) else {
+                continue;
+            };
+            let Some(v) =
+                crate::behavior::kerb_hold_speed(&map, &self.params, &self.scene, &idx, k)
+            else {
+                continue;
+            };
+            self.sumo.person_set_speed(pid, v)?;
+            self.stats.held_person_steps += 1;
+            held.insert(pid.clone());
+        }
+        let v_walk = self.params.pedestrian.v_walk;
+        let present: std::collections::HashSet<&String> = self
+            .scene
+            .pedestrians
+            .iter()
+            .filter_map(|p| names.get(&p.id).copied())
+            .collect();
+        for pid in self.held_persons.difference(&held) {
+            if present.contains(pid) {
+                self.sumo.person_set_speed(pid, v_walk)?;
+            }
+        }
+        self.held_persons = held;
+        Ok(())
+    }
+}
+
 impl World for SumoWorld {
     fn reset(&mut self, seed: u64) -> Result<()> {
         let cfg = self.config_path();
@@ -903,6 +954,7 @@ impl World for SumoWorld {
         self.cars.clear();
         self.gone.clear();
         self.held.clear();
+        self.held_persons.clear();
         self.commanded = -1.0;
         self.persons.clear();
         self.pending.clear();

@@ -124,6 +124,10 @@ int st_person_add_walk(const char* id, const char* type, const char* edge, doubl
     });
 }
 
+int st_person_set_speed(const char* id, double v) {
+    return guard([&] { libsumo::Person::setSpeed(id, v); });
+}
+
 // All vehicles (kind 0) or persons (kind 1): ids joined by '\n' into ids, and for each
 // x, y, angle, speed, distance (vehicles only; 0 for persons) into poses (5 per entity).
 // `skip` is a '\n'-joined list of vehicle ids whose pose is not read (NaN).
