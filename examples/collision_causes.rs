@@ -177,6 +177,7 @@ fn main() -> safeturn::Result<()> {
         .meta
         .checker
         .steps_per_model_step(table.meta.params.dt);
+    let is_decision = |step: u32| step >= period && step.is_multiple_of(period);
     let ego = map.ego();
     let stop_line = ego.stop_line_s;
     let half = map.vtypes.ego.length / 2.0;
@@ -247,7 +248,7 @@ fn main() -> safeturn::Result<()> {
         let spent = |log: &[Step]| -> f64 {
             let mut first = true;
             let mut total = 0.0;
-            for st in log.iter().filter(|st| st.step % period == 0) {
+            for st in log.iter().filter(|st| is_decision(st.step)) {
                 let best = st.ps_policy.iter().copied().fold(0.0, f64::max);
                 if first {
                     total += 1.0 - best;
@@ -296,9 +297,10 @@ fn main() -> safeturn::Result<()> {
                             None => "junction".to_string(),
                         }
                     };
-                    // Decision steps: every `period` steps from 0 with fixed holds.
+                    // Decision steps: every `period` steps with fixed holds, from the end of
+                    // the first model step (the masked policies' warm-up, `Recall::warm`).
                     let decisions: Vec<&Step> =
-                        log.iter().filter(|st| st.step % period == 0).collect();
+                        log.iter().filter(|st| is_decision(st.step)).collect();
                     let last = decisions.last().expect("one decision");
                     let leave_step = log
                         .iter()
@@ -327,7 +329,7 @@ fn main() -> safeturn::Result<()> {
                         .filter(|st| st.present.contains(&pid))
                         .map(|st| {
                             let seen = st.observed.contains(&pid);
-                            if st.step % period == 0 {
+                            if is_decision(st.step) {
                                 let p = st.ps_policy[st.action];
                                 if p >= lambda {
                                     if seen { '#' } else { '*' }

@@ -17,7 +17,8 @@
 //! **The mask** is the masked policies' shield ([`Shield`], budget by default) on P_S of the
 //! belief (QMDP over its hypotheses, min over the decomposed scenes: [`PsTable::ps_belief`]),
 //! with the road users missed since the last decision recalled ([`Recall`]), as
-//! `policy::SafeRuleBased` computes it. It is advisory: any action is executed, the chosen
+//! `policy::SafeRuleBased` computes it; the episode's first decision allows only waiting (the
+//! masked policies' first model step, [`Recall::warm`]). It is advisory: any action is executed, the chosen
 //! one is charged to the shield's risk budget, and [`StepInfo::mask_violated`] says whether it
 //! was outside the mask.
 //!
@@ -296,6 +297,8 @@ pub struct IntersectionEnv<W: World> {
     qmdp: Qmdp,
     shield: Shield,
     recall: Recall,
+    /// Whether the current decision is the masked policies' first model step ([`Recall::warm`]).
+    warming_up: bool,
     decision_steps: u32,
     observation: ObservationKind,
     rewards: Rewards,
@@ -331,6 +334,7 @@ impl<W: World> IntersectionEnv<W> {
             qmdp: spec.qmdp,
             shield: Shield::new(spec.shield, spec.table.meta.checker.threshold),
             recall: Recall::new(spec.decision_steps),
+            warming_up: false,
             decision_steps: spec.decision_steps,
             observation: spec.observation,
             rewards: spec.rewards,
@@ -425,7 +429,14 @@ impl<W: World> IntersectionEnv<W> {
         let recalled = self.recall.augment(&self.map, self.params.dt, belief);
         let b = recalled.as_ref().unwrap_or(belief);
         self.ps = self.table.ps_belief(&self.map, b, self.qmdp);
-        self.mask = self.shield.allowed(&self.ps);
+        let warm_up = self.recall.warm_up_action(&self.params, belief);
+        self.warming_up = warm_up.is_some();
+        self.mask = match warm_up {
+            // The masked policies' first model step: the standing ego stays standing, and
+            // nothing is charged to the budget.
+            Some(wait) => std::array::from_fn(|a| a == wait),
+            None => self.shield.allowed(&self.ps),
+        };
         self.decision_belief = recalled;
     }
 
@@ -466,7 +477,9 @@ impl<W: World> IntersectionEnv<W> {
         }
         if !self.world.outcome().is_terminal() {
             self.mask_violated = !self.mask[action];
-            self.shield.commit(&self.ps, action);
+            if !self.warming_up {
+                self.shield.commit(&self.ps, action);
+            }
             // Until the next decision the observation is the updater's latest belief.
             self.decision_belief = None;
             let accel = self.params.ego_actions[action];

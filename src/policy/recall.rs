@@ -4,6 +4,12 @@
 //! speed. A decision is held for one model step, so one missed
 //! detection at the decision step must not make a car that is there vanish from the shield's
 //! view. Adding road users never raises the decomposed P_S, so the recall is conservative.
+//!
+//! The same window decides when the shield may trust an absence: until the recall has seen a
+//! full model step of observations, a road user the sensor missed at every step so far is
+//! invisible to it (10 % at the first step alone), so the masked policies keep a standing ego
+//! standing for the episode's first model step and take their first decision at its end, on
+//! the decision grid ([`Recall::warm`]).
 
 use crate::belief::{Belief, Track};
 use crate::map::Map;
@@ -33,11 +39,11 @@ impl Recall {
         self.observed = 0;
     }
 
-    /// Whether a full window of observations (`horizon` steps) has been recorded since the
-    /// episode began: only then is a road user missed at every one of them as unlikely as the
-    /// recall assumes (0.1^horizon with the noisy sensor's 10 % misses).
+    /// Whether the episode's first model step (`horizon` steps) has been observed: from then
+    /// on the window holds `horizon` observations, and a road user missed at every one of them
+    /// is as unlikely as the recall assumes (0.1^horizon with the noisy sensor's 10 % misses).
     pub fn warm(&self) -> bool {
-        self.observed >= self.horizon
+        self.observed > self.horizon
     }
 
     /// The action that keeps a standing ego standing while the recall is not [`Recall::warm`];
