@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # Reproduces the whole evaluation and ends with the report (docs/report/):
 #   mirror  4 policies × scenarios a–e × 10,000 episodes, previous belief  -> docs/eval-mirror.json
-#           4 policies × a–e × particle filter × 10,000                    -> docs/eval-particle.json
-#           4 policies × a–e × ensemble × 10,000                           -> docs/eval-ensemble.json
+#           particle filter: masked policies × a, b, e × 10,000, the other cells × 2,000,
+#           merged                                                         -> docs/eval-particle.json
+#           ensemble, the same                                             -> docs/eval-ensemble.json
+#           seed 9: previous belief as above, masked × a, b, e × each updater
+#                                                      -> docs/eval-{mirror,particle,ensemble}-seed9.json
 #   SUMO    masked policies × a–e × 10,000                                 -> docs/eval-sumo-masked.json
 #           rule-based, rl × a–e × 2,000                                   -> docs/eval-sumo-baselines.json
 #   benches decision and updater (Fig. 6), the P_S calibration, then safeturn report.
@@ -27,7 +30,8 @@ if [ "${QUICK:-0}" = 1 ]; then
 else
   OUT=docs; MASKED=10000; BASE=2000; VALIDATE=1000
 fi
-mkdir -p "$OUT"
+PARTS="$ROOT/results/reproduce-parts/$(basename "$OUT")"
+mkdir -p "$OUT" "$PARTS"
 SHARDS="${RAY_SHARDS:-0}"
 if [ "$SHARDS" != 0 ]; then
   scripts/setup-ray.sh
@@ -35,9 +39,11 @@ fi
 START=$(date +%s)
 
 # job NAME ARGS...: one evaluation into $OUT/NAME.json, skipped when it is complete.
+# A NAME with a '/' is a path without .json (the updater grids' parts).
 job() {
   local name="$1"; shift
   local out="$OUT/$name.json"
+  case "$name" in */*) out="$name.json" ;; esac
   if [ -s "$out" ] && [ ! -e "$out.running" ]; then
     echo "== $name: $out exists, skipped (delete it to rerun)"
     return
@@ -57,10 +63,20 @@ job() {
 
 job eval-mirror --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
   --episodes "$MASKED" --seed 1
-job eval-particle --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
-  --updater particle --episodes "$MASKED" --seed 1
-job eval-ensemble --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
-  --updater ensemble --episodes "$MASKED" --seed 1
+job eval-mirror-seed9 --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
+  --episodes "$MASKED" --seed 9
+for u in particle ensemble; do
+  job "$PARTS/$u-masked" --world mirror --scenario a,b,e --policy safe-rule-based,safe-rl \
+    --updater $u --episodes "$MASKED" --seed 1
+  job "$PARTS/$u-base" --world mirror --scenario all --policy rule-based,rl \
+    --updater $u --episodes "$BASE" --seed 1
+  job "$PARTS/$u-cd" --world mirror --scenario c,d --policy safe-rule-based,safe-rl \
+    --updater $u --episodes "$BASE" --seed 1
+  "$BIN" table "$PARTS/$u-masked.json" "$PARTS/$u-base.json" "$PARTS/$u-cd.json" \
+    --out "$OUT/eval-$u.json" >/dev/null
+  job eval-$u-seed9 --world mirror --scenario a,b,e --policy safe-rule-based,safe-rl \
+    --updater $u --episodes "$MASKED" --seed 9
+done
 job eval-sumo-masked --world sumo --scenario all --policy safe-rl,safe-rule-based \
   --episodes "$MASKED" --seed 1 --workers 2
 job eval-sumo-baselines --world sumo --scenario all --policy rule-based,rl \

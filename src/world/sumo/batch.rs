@@ -389,6 +389,16 @@ pub fn evaluate(
         None => BTreeMap::new(),
     };
     done.retain(|e, _| episodes.contains(e));
+    if let (Some(p), false) = (episodes_file, done.is_empty()) {
+        // Resuming is by episode identity only: results of another build are kept as well.
+        eprintln!(
+            "{} {}: resuming, {} episodes already in {} are kept (delete the file to rerun them)",
+            scenario.name,
+            policy.name(),
+            done.len(),
+            p.display()
+        );
+    }
     progress.inc(done.len() as u64);
     let todo: VecDeque<(Task, u32)> = episodes
         .clone()
