@@ -25,7 +25,6 @@ use safeturn::map::Map;
 use safeturn::params::Params;
 use safeturn::policy::recall::Recall;
 use safeturn::policy::{HoldMode, PolicyContext, PolicyKind};
-use safeturn::rl::model::QNet;
 use safeturn::scenario::{Scenario, SensorSpec};
 use safeturn::scene::{EntityId, Outcome, Scene};
 use safeturn::sensor::Sensor;
@@ -157,22 +156,16 @@ fn main() -> safeturn::Result<()> {
     }
     let table =
         Arc::new(PsTable::load_or_build(&root.join("cache"), &map, &params, &checker, true)?.0);
-    let load = |n: &str| -> safeturn::Result<Arc<QNet>> {
-        Ok(Arc::new(QNet::load(
-            &root.join(format!("models/{n}.json")),
-            &params.ego_actions,
-        )?))
-    };
     let qmdp = Qmdp::Presence;
     let ctx = PolicyContext {
         table: Some(table.clone()),
-        safe_rl: Some(load("safe-rl")?),
-        rl: Some(load("rl")?),
         qmdp,
         shield: ShieldKind::parse(&std::env::var("SHIELD").unwrap_or_else(|_| "budget".into()))?,
         decision_steps: None,
         hold: HoldMode::parse(&std::env::var("HOLD").unwrap_or_else(|_| "fixed".into()))?,
-    };
+        ..PolicyContext::default()
+    }
+    .with_models(&root.join("models"), &params, &PolicyKind::ALL)?;
     let period = table
         .meta
         .checker

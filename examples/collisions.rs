@@ -15,7 +15,6 @@ use safeturn::eval::{Controller, run_episode};
 use safeturn::map::Map;
 use safeturn::params::Params;
 use safeturn::policy::{HoldMode, Policy, PolicyContext, PolicyKind, RuleBased};
-use safeturn::rl::model::QNet;
 use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
 use safeturn::sensor::Sensor;
@@ -49,22 +48,16 @@ fn main() -> safeturn::Result<()> {
         )?
         .0,
     );
-    let load = |n: &str| -> safeturn::Result<Arc<QNet>> {
-        Ok(Arc::new(QNet::load(
-            &root.join(format!("models/{n}.json")),
-            &params.ego_actions,
-        )?))
-    };
     let qmdp = Qmdp::parse(&std::env::var("QMDP").unwrap_or_else(|_| "presence".into()))?;
     let ctx = PolicyContext {
         table: Some(table.clone()),
-        safe_rl: Some(load("safe-rl")?),
-        rl: Some(load("rl")?),
         qmdp,
         shield: ShieldKind::parse(&std::env::var("SHIELD").unwrap_or_else(|_| "budget".into()))?,
         decision_steps: None,
         hold: HoldMode::parse(&std::env::var("HOLD").unwrap_or_else(|_| "fixed".into()))?,
-    };
+        ..PolicyContext::default()
+    }
+    .with_models(&root.join("models"), &params, &PolicyKind::ALL)?;
     let mut pol = kind.build(&ctx)?;
     let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
     let mut sensor = Sensor::new(sc.sensor)?;

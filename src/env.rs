@@ -18,9 +18,9 @@
 //! belief (QMDP over its hypotheses, min over the decomposed scenes: [`PsTable::ps_belief`]),
 //! with the road users missed since the last decision recalled ([`Recall`]), as
 //! `policy::SafeRuleBased` computes it; the episode's first decision allows only waiting (the
-//! masked policies' first model step, [`Recall::warm`]). It is advisory: any action is executed, the chosen
-//! one is charged to the shield's risk budget, and [`StepInfo::mask_violated`] says whether it
-//! was outside the mask.
+//! masked policies' first model step, [`Recall::warm`]). It is advisory: any action is
+//! executed, the chosen one is charged to the shield's risk budget, and
+//! [`StepInfo::mask_violated`] says whether it was outside the mask.
 //!
 //! **The observation** is computed from that same belief's most likely scene, with the road
 //! users sorted by distance to the ego ([`ObservationKind`]).

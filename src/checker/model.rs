@@ -365,16 +365,22 @@ impl Model {
                 if self.ped_speed_go[st] != self.ped_speed[st] {
                     push(self.ped_speed_go[st], &mut sc.ped_go);
                     for (a, go) in sc.go.iter_mut().enumerate() {
-                        *go = self.params.ego_actions[a] > 0.0;
+                        *go = self.starts(a);
                     }
                 }
             }
         }
     }
 
+    /// Whether ego action `a` accelerates, i.e. starts a standing ego: the actions under which
+    /// the pedestrian moves by `ped_speed_go`.
+    fn starts(&self, a: usize) -> bool {
+        self.params.ego_actions[a] > 0.0
+    }
+
     /// The pedestrian's speed in state `st` under ego action `a`.
     fn ped_speed_under(&self, st: usize, a: usize) -> f32 {
-        if self.params.ego_actions[a] > 0.0 {
+        if self.starts(a) {
             self.ped_speed_go[st]
         } else {
             self.ped_speed[st]

@@ -14,7 +14,6 @@ use safeturn::error::{Error, Result};
 use safeturn::map::Map;
 use safeturn::params::Params;
 use safeturn::policy::{HoldMode, PolicyContext, PolicyKind};
-use safeturn::rl::model::QNet;
 use safeturn::world::sumo::SumoOptions;
 
 /// The SUMO network and route files of the intersection.
@@ -193,18 +192,8 @@ impl TableArgs {
             decision_steps: self.decision_steps,
             hold: HoldMode::parse(&self.hold)?,
             ..PolicyContext::default()
-        };
-        for p in policies {
-            let Some(name) = p.model_name() else { continue };
-            let net = Arc::new(QNet::load(
-                &self.models.join(format!("{name}.json")),
-                &params.ego_actions,
-            )?);
-            match p {
-                PolicyKind::SafeRl => ctx.safe_rl = Some(net),
-                _ => ctx.rl = Some(net),
-            }
         }
+        .with_models(&self.models, params, policies)?;
         if policies.iter().any(|p| p.needs_table()) {
             ctx.table = Some(self.table(map, params)?);
         }

@@ -82,6 +82,29 @@ pub struct PolicyContext {
     pub hold: HoldMode,
 }
 
+impl PolicyContext {
+    /// Loads the Q-networks `policies` need from `models` (`safe-rl.json`, `rl.json`).
+    pub fn with_models(
+        mut self,
+        models: &std::path::Path,
+        params: &Params,
+        policies: &[PolicyKind],
+    ) -> Result<Self> {
+        for p in policies {
+            let Some(name) = p.model_name() else { continue };
+            let net = Arc::new(QNet::load(
+                &models.join(format!("{name}.json")),
+                &params.ego_actions,
+            )?);
+            match p {
+                PolicyKind::SafeRl => self.safe_rl = Some(net),
+                _ => self.rl = Some(net),
+            }
+        }
+        Ok(self)
+    }
+}
+
 /// Consecutive steps in which the shield must refuse a held action before an interruptible
 /// hold is cut short: one noisy frame is not enough (docs/checker.md, "Interruptible holds").
 pub const INTERRUPT_STRIKES: u32 = 2;

@@ -174,8 +174,9 @@ pub struct SumoWorld {
     gone: std::collections::HashSet<String>,
     /// Cars under a speed command that keeps them out of a conflict zone the ego occupies.
     held: std::collections::HashSet<String>,
-    /// Persons held at their kerb by the paper's crossing decision.
-    held_persons: std::collections::HashSet<String>,
+    /// Persons held at their kerb by the paper's crossing decision, with the walking speed
+    /// last sent (a speed command holds until changed).
+    held_persons: HashMap<String, f64>,
     /// The ego speed last sent to SUMO (a speed command holds until changed).
     commanded: f64,
     /// Each person's id, crossing and walking direction (+1 along the map's crossing path).
@@ -881,7 +882,7 @@ impl SumoWorld {
             .iter()
             .map(|(pid, &(id, ..))| (id, pid))
             .collect();
-        let mut held = std::collections::HashSet::new();
+        let mut held = HashMap::new();
         for (k, p) in self.scene.pedestrians.iter().enumerate() {
             let Some(&pid) = names.get(&p.id) else {
                 continue;
@@ -891,9 +892,11 @@ impl SumoWorld {
             else {
                 continue;
             };
-            self.sumo.person_set_speed(pid, v)?;
+            if self.held_persons.get(pid) != Some(&v) {
+                self.sumo.person_set_speed(pid, v)?;
+            }
             self.stats.held_person_steps += 1;
-            held.insert(pid.clone());
+            held.insert(pid.clone(), v);
         }
         let v_walk = self.params.pedestrian.v_walk;
         let present: std::collections::HashSet<&String> = self
@@ -902,8 +905,8 @@ impl SumoWorld {
             .iter()
             .filter_map(|p| names.get(&p.id).copied())
             .collect();
-        for pid in self.held_persons.difference(&held) {
-            if present.contains(pid) {
+        for pid in self.held_persons.keys() {
+            if !held.contains_key(pid) && present.contains(pid) {
                 self.sumo.person_set_speed(pid, v_walk)?;
             }
         }
