@@ -7,6 +7,7 @@
 #           seed 9: previous belief as above, masked × a, b, e × each updater
 #                                                      -> docs/eval-{mirror,particle,ensemble}-seed9.json
 #   SUMO    masked policies × a–e × 10,000                                 -> docs/eval-sumo-masked.json
+#           the same at seed 9                                       -> docs/eval-sumo-masked-seed9.json
 #           rule-based, rl × a–e × 2,000                                   -> docs/eval-sumo-baselines.json
 #   benches decision and updater (Fig. 6), the P_S calibration, then safeturn report.
 #
@@ -79,6 +80,8 @@ for u in particle ensemble; do
 done
 job eval-sumo-masked --world sumo --scenario all --policy safe-rl,safe-rule-based \
   --episodes "$MASKED" --seed 1 --workers 2
+job eval-sumo-masked-seed9 --world sumo --scenario all --policy safe-rl,safe-rule-based \
+  --episodes "$MASKED" --seed 9 --workers 2
 job eval-sumo-baselines --world sumo --scenario all --policy rule-based,rl \
   --episodes "$BASE" --seed 1 --workers 2
 
