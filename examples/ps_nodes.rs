@@ -3,6 +3,7 @@
 //! grid coordinates and the table's P_S(node, ·). Shows which node drags a value down.
 //!
 //! cargo run --release --example ps_nodes -- EGO_S EGO_V [ROUTE CAR_S CAR_V] [CROSSING DIR PED_S]
+//! (ROUTE `-`: no car, with a pedestrian: `ps_nodes 51.4 0 - 0 0 C_c2 -1 8.5`)
 
 use std::sync::Arc;
 
@@ -22,7 +23,7 @@ fn main() -> safeturn::Result<()> {
     let mut ego_w = Vec::new();
     g.ego_weights(num(0), num(1), &mut ego_w);
     let mut car_w = Vec::new();
-    if let Some(route) = args.get(2) {
+    if let Some(route) = args.get(2).filter(|r| r.as_str() != "-") {
         let r = map
             .route_by_id(route)
             .ok_or_else(|| safeturn::Error::InvalidArgument(format!("no route {route}")))?;

@@ -444,3 +444,37 @@ fn car_yields_to_a_crossing_pedestrian() {
     let done = accel(vec![ped_on(&m, "C_c0", 9.0, 1.0)]);
     assert!(done >= 0.0, "not for one who has crossed: {done}");
 }
+
+#[test]
+fn a_turning_ego_whose_corner_is_over_the_walking_area_holds_the_kerb_pedestrians() {
+    let m = map();
+    let p = Params::default();
+    let c2 = m.crossing_by_id("C_c2").unwrap();
+    let rc = *m
+        .ego()
+        .crossings
+        .iter()
+        .find(|rc| rc.crossing == c2)
+        .unwrap();
+    let front_on_edge = rc.s - rc.half_extent - m.vtypes.ego.length / 2.0;
+    let area = safeturn::behavior::walking_area(&m, &p, c2);
+    let over = |s: f64| {
+        let e = ego_at(&m, s, 0.0);
+        OrientedBox::new(e.pos, e.heading, m.vtypes.ego.length, m.vtypes.ego.width).overlaps(&area)
+    };
+    let kerb = m.crossings[c2].road_start - m.vtypes.ped.length / 2.0;
+    // Turning onto the west arm, the standing ego's corner is over the walkers' part of the
+    // crossing 0.3 m before its front reaches the near edge (mirror e, seed 1, episode 805:
+    // the pedestrians walked into it there); 1 m before, it is clear of them.
+    assert!(over(front_on_edge - 0.3) && !over(front_on_edge - 1.0));
+    for dir in [1.0, -1.0] {
+        let ped = ped_on(&m, "C_c2", kerb, dir);
+        let at = |d: f64| ped_speed(&m, ego_at(&m, front_on_edge - d, 0.0), vec![], ped);
+        assert_eq!(
+            at(0.3),
+            0.0,
+            "dir {dir}: waits for the ego over the crossing"
+        );
+        assert_eq!(at(1.0), p.pedestrian.v_walk, "dir {dir}: walks");
+    }
+}

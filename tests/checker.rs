@@ -415,7 +415,11 @@ fn p_s_makes_sense_on_clear_cases() {
     };
     let ps = t.ps_scene(&map, &empty);
     assert!(ps[3] > 0.99, "an empty junction is safe to enter: {ps:?}");
-    // A westbound car at 10 m/s just before the junction: entering now is unsafe, waiting is not.
+    // A westbound car at 10 m/s just before the junction and the ego driving through its line
+    // at 6 m/s: accelerating on is less safe than braking, which is safe. (From standing, the
+    // first model step of accelerating only creeps the ego 0.25 m onto the junction, where the
+    // car waits for it: as safe as waiting.)
+    let busy_ego = ego(&map, map.ego().stop_line_s - 2.0, 6.0);
     let r = map.route_by_id("EW").unwrap();
     let (pos, heading) = map.routes[r].pose(map.routes[r].stop_line_s - 6.0);
     let car = Car {
@@ -426,6 +430,7 @@ fn p_s_makes_sense_on_clear_cases() {
         route: None,
     };
     let busy = Scene {
+        ego: busy_ego,
         cars: vec![car],
         ..empty.clone()
     };
@@ -530,4 +535,84 @@ fn a_pedestrian_short_of_the_kerb_is_held_by_an_ego_starting_from_its_line() {
         go_states > 0 && slower > 0,
         "{go_states} states, {slower} differ"
     );
+}
+
+#[test]
+fn the_noise_interval_of_a_pedestrian_on_the_road_is_its_exact_worst_case() {
+    use safeturn::belief::{Belief, BeliefUpdater, PreviousObservation};
+    use safeturn::scenario::SensorSpec;
+    use safeturn::sensor::Observation;
+    let (map, t) = coarse_table();
+    let k = map.crossing_by_id("C_c1").unwrap();
+    let c = &map.crossings[k];
+    let ped_at = |s: f64| {
+        let (pos, heading) = c.path.to_world(s, 0.0);
+        Pedestrian {
+            id: 3,
+            pos,
+            heading,
+            speed: 1.0,
+            on: Some(OnCrossing {
+                crossing: k,
+                s,
+                t: 0.0,
+                dir: 1.0,
+            }),
+        }
+    };
+    let scene = Scene {
+        step: 0,
+        ego: ego(&map, map.ego().stop_line_s - 2.0, 0.0),
+        cars: vec![],
+        pedestrians: vec![],
+        obstacles: vec![],
+    };
+    let mut tightened = false;
+    for i in 0..=20 {
+        let s = c.road_start + (c.road_end - c.road_start) * f64::from(i) / 20.0;
+        let p = ped_at(s);
+        let point = t.ps_pair(&map, &scene, None, Some(&p));
+        assert_eq!(t.ps_pair_within(&map, &scene, None, Some(&p), 0.0), point);
+        let within = t.ps_pair_within(&map, &scene, None, Some(&p), 1.0);
+        // Brute force over the interval: the value is linear between grid nodes.
+        let mut brute = [1.0f64; 4];
+        for j in 0..=400 {
+            let q = ped_at(s - 1.0 + 2.0 * f64::from(j) / 400.0);
+            let v = t.ps_pair(&map, &scene, None, Some(&q));
+            for a in 0..4 {
+                brute[a] = brute[a].min(v[a]);
+            }
+        }
+        for a in 0..4 {
+            assert!(within[a] <= point[a], "s {s}: {within:?} above {point:?}");
+            assert!(
+                (within[a] - brute[a]).abs() < 1e-9,
+                "s {s} action {a}: {} against the brute-force minimum {}",
+                within[a],
+                brute[a]
+            );
+        }
+        tightened |= within[3] < point[3] - 1e-3;
+    }
+    assert!(tightened, "the interval changes some value on the road");
+
+    // The previous-observation belief gives a pedestrian on the road ±2 σ of the sensor's
+    // position noise, one before the kerb none, and none with a perfect sensor.
+    let kerb = c.road_start - map.vtypes.ped.length / 2.0;
+    let on_road = ped_at(c.road_start + 1.0);
+    let at_kerb = ped_at(kerb - 0.3);
+    let observation = Observation {
+        scene: Scene {
+            pedestrians: vec![on_road, at_kerb],
+            ..scene.clone()
+        },
+    };
+    let margins = |sensor: SensorSpec| {
+        let mut u = PreviousObservation::new(&sensor);
+        u.update(&map, &observation);
+        let b: &Belief = u.belief();
+        (b.ped_margin(&map, &on_road), b.ped_margin(&map, &at_kerb))
+    };
+    assert_eq!(margins(SensorSpec::EVALUATION), (1.0, 0.0));
+    assert_eq!(margins(SensorSpec::PERFECT), (0.0, 0.0));
 }

@@ -12,7 +12,7 @@
 
 pub mod idm;
 
-use crate::geometry::Vec2;
+use crate::geometry::{OrientedBox, Vec2};
 use crate::map::{Map, RouteId, RouteMatch};
 use crate::params::{DriverParams, Params};
 use crate::scene::{EntityId, Scene};
@@ -508,10 +508,13 @@ const ON_CROSSING_TOLERANCE: f64 = 0.1;
 
 /// The paper's crossing decision (the original's `IntelligentPedestrian`): a pedestrian who has
 /// not stepped onto the road of crossing `k` waits at the kerb while a vehicle whose route
-/// crosses it is on the crossing, or moves towards it and would reach its near edge within
+/// crosses it is on the crossing (its front past the near edge and its rear short of the far
+/// one, or its box over the crossing's walking area: a turning vehicle's corner reaches the
+/// walkers before its front does), or moves towards it and would reach its near edge within
 /// `ttc_wait` at its current speed. The ego counts as any vehicle.
 pub fn kerb_wait(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool {
     let ttc = params.pedestrian.ttc_wait;
+    let mut area = None;
     idx.vehicles.iter().any(|o| {
         o.routes.iter().any(|m| {
             map.routes[m.route].crossings.iter().any(|rc| {
@@ -523,10 +526,27 @@ pub fn kerb_wait(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool
                 if front > near + ON_CROSSING_TOLERANCE {
                     return rear < far;
                 }
-                o.speed > 0.0 && (near - front) < ttc * o.speed
+                let walk = area.get_or_insert_with(|| walking_area(map, params, k));
+                OrientedBox::new(o.pos, o.heading, o.length, o.width).overlaps(walk)
+                    || (o.speed > 0.0 && (near - front) < ttc * o.speed)
             })
         })
     })
+}
+
+/// Where crossing `k`'s pedestrians walk over the road: its road part, as wide as the
+/// lateral offsets they keep (`params.pedestrian.lateral_margin` from each side) plus their
+/// own width. The model checker's pedestrian boxes span the same width.
+pub fn walking_area(map: &Map, params: &Params, k: usize) -> OrientedBox {
+    let c = &map.crossings[k];
+    let spread = (c.width / 2.0 - params.pedestrian.lateral_margin).max(0.0);
+    let (centre, heading) = c.path.to_world((c.road_start + c.road_end) / 2.0, 0.0);
+    OrientedBox::new(
+        centre,
+        heading,
+        c.road_end - c.road_start,
+        map.vtypes.ped.width + 2.0 * spread,
+    )
 }
 
 /// The speed that brings a pedestrian who has not stepped onto the road to its kerb and holds
@@ -553,6 +573,16 @@ pub fn kerb_hold_speed(
 /// Walking progress at which a pedestrian's box reaches the road: where it waits at the kerb.
 fn kerb_progress(map: &Map, c: &crate::map::Crossing, dir: f64) -> f64 {
     crossing_entry(c, dir) - map.vtypes.ped.length / 2.0
+}
+
+/// Whether pedestrian `p` has stepped past its kerb point onto the road part of its crossing,
+/// and not yet left it: it has decided to cross and walks on.
+pub fn committed_on_road(map: &Map, p: &crate::scene::Pedestrian) -> bool {
+    p.on.is_some_and(|on| {
+        let c = &map.crossings[on.crossing];
+        let prog = progress(c, on.s, on.dir).0;
+        !before_kerb(prog, kerb_progress(map, c, on.dir)) && prog < crossing_exit(c, on.dir)
+    })
 }
 
 /// Whether a pedestrian at `prog` has not stepped past the kerb point `kerb`; one past it has

@@ -71,6 +71,7 @@ pub struct Belief {
     cars: Vec<Track<Car>>,
     pedestrians: Vec<Track<Pedestrian>>,
     threshold: f64,
+    ped_sigma: (f64, f64),
 }
 
 fn mean_heading(hs: impl Iterator<Item = f64>) -> f64 {
@@ -143,6 +144,7 @@ impl Belief {
             cars,
             pedestrians,
             threshold: PRESENCE_THRESHOLD,
+            ped_sigma: (0.0, 0.0),
         }
     }
 
@@ -177,6 +179,7 @@ impl Belief {
             cars,
             pedestrians,
             threshold,
+            ped_sigma: (0.0, 0.0),
         }
     }
 
@@ -194,6 +197,36 @@ impl Belief {
             pedestrians: vec![],
             obstacles: vec![],
         })
+    }
+
+    /// The belief with its pedestrian hypotheses as uncertain as a sensor whose position
+    /// noise has σ = `base + per_m·d` at range d: see [`Belief::ped_margin`].
+    pub fn with_ped_noise(mut self, sigma: (f64, f64)) -> Self {
+        self.ped_sigma = sigma;
+        self
+    }
+
+    pub fn ped_noise(&self) -> (f64, f64) {
+        self.ped_sigma
+    }
+
+    /// How far (m) along its crossing pedestrian `p` may truly be from where the belief puts
+    /// it, either way: [`PED_MARGIN_SIGMAS`] σ of the position noise at its range from the
+    /// ego's front, for a pedestrian on the road part (one who has decided to cross and walks
+    /// through the ego's path). The shield takes the worst P_S over that interval. Zero before
+    /// the kerb, where the interval would straddle the pedestrians' decision point and make
+    /// every waiting pedestrian one who walks (measured: docs/checker.md), and for a belief
+    /// that carries its uncertainty in its hypotheses (or a perfect sensor).
+    pub fn ped_margin(&self, map: &Map, p: &Pedestrian) -> f64 {
+        let (base, per_m) = self.ped_sigma;
+        if base == 0.0 && per_m == 0.0 {
+            return 0.0;
+        }
+        if !crate::behavior::committed_on_road(map, p) {
+            return 0.0;
+        }
+        let d = (p.pos - crate::sensor::ego_front(map, &self.scene.ego)).norm();
+        PED_MARGIN_SIGMAS * (base + per_m * d)
     }
 
     /// The most likely scene: what a scene-based policy acts on.
@@ -378,12 +411,34 @@ pub trait BeliefUpdater: Send {
 #[derive(Debug, Clone)]
 pub struct PreviousObservation {
     belief: Belief,
+    ped_sigma: (f64, f64),
 }
 
+/// How many standard deviations of the sensor's position noise a belief that believes its
+/// observations puts either side of a pedestrian ([`Belief::ped_margin`]).
+pub const PED_MARGIN_SIGMAS: f64 = 2.0;
+
 impl Default for PreviousObservation {
+    /// Believes observations exactly (a perfect sensor).
     fn default() -> Self {
         PreviousObservation {
             belief: Belief::empty(),
+            ped_sigma: (0.0, 0.0),
+        }
+    }
+}
+
+impl PreviousObservation {
+    /// For a sensor with settings `sensor`: each pedestrian is where it was seen, give or take
+    /// the sensor's position noise ([`Belief::ped_margin`]).
+    pub fn new(sensor: &SensorSpec) -> Self {
+        PreviousObservation {
+            belief: Belief::empty(),
+            ped_sigma: if sensor.perfect {
+                (0.0, 0.0)
+            } else {
+                sensor.pos_sigma
+            },
         }
     }
 }
@@ -398,7 +453,7 @@ impl BeliefUpdater for PreviousObservation {
     }
 
     fn update(&mut self, _map: &Map, observation: &Observation) {
-        self.belief = Belief::new(observation.scene.clone());
+        self.belief = Belief::new(observation.scene.clone()).with_ped_noise(self.ped_sigma);
     }
 
     fn belief(&self) -> &Belief {
@@ -494,7 +549,7 @@ impl UpdaterSpec {
     /// A fresh updater for episodes observed by a sensor with settings `sensor`.
     pub fn build(&self, sensor: &SensorSpec) -> Result<Box<dyn BeliefUpdater>> {
         Ok(match self.kind {
-            UpdaterKind::Previous => Box::new(PreviousObservation::default()),
+            UpdaterKind::Previous => Box::new(PreviousObservation::new(sensor)),
             UpdaterKind::Ensemble => {
                 let m = self.ensemble.clone().ok_or_else(|| {
                     Error::InvalidArgument(

@@ -244,6 +244,26 @@ pub struct GridState {
     pub ped: Option<(usize, usize, usize)>,
 }
 
+/// The smallest ego position (centre) at which its box overlaps the walking area of crossing
+/// `rc` (`behavior::walking_area`), to 1 cm, searched from 5 m before its front reaches the
+/// crossing's near edge.
+fn first_over_walking_area(
+    map: &Map,
+    params: &crate::params::Params,
+    rc: &crate::map::RouteCrossing,
+) -> Option<f64> {
+    let ego = map.ego();
+    let d = map.vtypes.ego;
+    let area = crate::behavior::walking_area(map, params, rc.crossing);
+    let front_on_edge = rc.s - rc.half_extent - d.length / 2.0;
+    (0..=500)
+        .map(|i| front_on_edge - 5.0 + 0.01 * f64::from(i))
+        .find(|&s| {
+            let (pos, heading) = ego.path.to_world(s, 0.0);
+            crate::geometry::OrientedBox::new(pos, heading, d.length, d.width).overlaps(&area)
+        })
+}
+
 impl Grid {
     /// The grid for these behaviour parameters (speed limit; the gap the cars' drivers keep
     /// before a stop point, their resting place when waiting, so waiting cars sit on nodes).
@@ -266,6 +286,11 @@ impl Grid {
             }
             for c in &ego.crossings {
                 anchors.extend([c.s - c.half_extent - half, c.s + c.half_extent + half]);
+                // Where the ego's box first reaches the crossing's walking area: from there its
+                // pedestrians wait at the kerb for it (`behavior::kerb_wait`).
+                if let Some(s) = first_over_walking_area(map, params, c) {
+                    anchors.push(s);
+                }
                 // Where the crossing's pedestrians start and stop registering the ego
                 // (`behavior::pedestrian_speed`: its front more than PED_VEHICLE_GAP short of the
                 // crossing's centre line, its rear less than that past it), as nodes on the

@@ -158,16 +158,46 @@ impl PsTable {
         car: Option<&Car>,
         ped: Option<&Pedestrian>,
     ) -> [f64; 4] {
+        self.ps_pair_within(map, scene, car, ped, 0.0)
+    }
+
+    /// [`PsTable::ps_pair`] at its worst over the pedestrian anywhere within `ped_margin`
+    /// metres of its position along its crossing (the interval's ends and the grid nodes
+    /// inside it: the interpolated value is linear between nodes, so this is the exact
+    /// minimum over the interval).
+    pub fn ps_pair_within(
+        &self,
+        map: &Map,
+        scene: &Scene,
+        car: Option<&Car>,
+        ped: Option<&Pedestrian>,
+        ped_margin: f64,
+    ) -> [f64; 4] {
         let g = &self.grid;
         let mut ego_w = Vec::with_capacity(4);
         g.ego_weights(scene.ego.s, scene.ego.speed, &mut ego_w);
-        let mut ped_w = Vec::with_capacity(2);
-        match ped.and_then(|p| p.on.map(|on| (on, p))) {
-            Some((on, _)) => {
+        let mut ped_ws: Vec<Vec<(usize, f64)>> = Vec::new();
+        match ped.and_then(|p| p.on) {
+            Some(on) => {
                 let dir = if on.dir >= 0.0 { 0 } else { 1 };
-                g.ped_weights(on.crossing, dir, on.s, 1.0, &mut ped_w);
+                let mut at = vec![on.s];
+                if ped_margin > 0.0 {
+                    let (lo, hi) = (on.s - ped_margin, on.s + ped_margin);
+                    at.extend([lo, hi]);
+                    let axis = &g.ped_s[2 * on.crossing + dir];
+                    at.extend(
+                        (0..axis.n)
+                            .map(|i| axis.value(i))
+                            .filter(|&x| x > lo && x < hi),
+                    );
+                }
+                for s in at {
+                    let mut w = Vec::with_capacity(2);
+                    g.ped_weights(on.crossing, dir, s, 1.0, &mut w);
+                    ped_ws.push(w);
+                }
             }
-            None => ped_w.push((g.ped_absent(), 1.0)),
+            None => ped_ws.push(vec![(g.ped_absent(), 1.0)]),
         }
         let mut hyps: Vec<RouteMatch> = Vec::new();
         if let Some(c) = car {
@@ -194,20 +224,22 @@ impl PsTable {
         }
         let mut worst = [1.0f64; 4];
         for cw in &car_ws {
-            let mut p = [0.0f64; 4];
-            for &(e, we) in &ego_w {
-                for &(c, wc) in cw {
-                    for &(pp, wp) in &ped_w {
-                        let row = self.row(g.state(e, c, pp));
-                        let w = we * wc * wp;
-                        for a in 0..4 {
-                            p[a] += w * table::dequantize(row[a]);
+            for ped_w in &ped_ws {
+                let mut p = [0.0f64; 4];
+                for &(e, we) in &ego_w {
+                    for &(c, wc) in cw {
+                        for &(pp, wp) in ped_w {
+                            let row = self.row(g.state(e, c, pp));
+                            let w = we * wc * wp;
+                            for a in 0..4 {
+                                p[a] += w * table::dequantize(row[a]);
+                            }
                         }
                     }
                 }
-            }
-            for a in 0..4 {
-                worst[a] = worst[a].min(p[a]);
+                for a in 0..4 {
+                    worst[a] = worst[a].min(p[a]);
+                }
             }
         }
         worst
@@ -246,7 +278,10 @@ impl PsTable {
         weighting: crate::belief::Qmdp,
     ) -> [f64; 4] {
         let scene = belief.most_likely();
-        belief.qmdp_min(weighting, |c, p| self.ps_pair(map, scene, c, p))
+        belief.qmdp_min(weighting, |c, p| {
+            let margin = p.map_or(0.0, |p| belief.ped_margin(map, p));
+            self.ps_pair_within(map, scene, c, p, margin)
+        })
     }
 }
 

@@ -116,15 +116,18 @@ impl Recall {
         cars.extend(recalled_cars.into_iter().map(|c| certain(c.id, c)));
         let mut peds: Vec<Track<Pedestrian>> = belief.pedestrian_tracks().to_vec();
         peds.extend(recalled_peds.into_iter().map(|p| certain(p.id, p)));
-        Some(Belief::from_tracks(
-            map,
-            scene.step,
-            scene.ego,
-            scene.obstacles.clone(),
-            cars,
-            peds,
-            belief.threshold(),
-        ))
+        Some(
+            Belief::from_tracks(
+                map,
+                scene.step,
+                scene.ego,
+                scene.obstacles.clone(),
+                cars,
+                peds,
+                belief.threshold(),
+            )
+            .with_ped_noise(belief.ped_noise()),
+        )
     }
 }
 

@@ -147,10 +147,10 @@ impl DecomposedQ {
         let ego = &scene.ego;
         let fused = belief.qmdp_min::<8>(self.qmdp, |c, p| {
             let q = self.net.q(&features(map, ego, c, p));
-            let ps = self
-                .table
-                .as_ref()
-                .map_or([1.0; 4], |t| t.ps_pair(map, scene, c, p));
+            let ps = self.table.as_ref().map_or([1.0; 4], |t| {
+                let margin = p.map_or(0.0, |p| belief.ped_margin(map, p));
+                t.ps_pair_within(map, scene, c, p, margin)
+            });
             let mut v = [0.0; 8];
             for a in 0..4 {
                 v[a] = f64::from(q[a]);
