@@ -534,18 +534,23 @@ pub fn kerb_wait(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool
     })
 }
 
-/// Where crossing `k`'s pedestrians walk over the road: its road part, as wide as the
-/// lateral offsets they keep (`params.pedestrian.lateral_margin` from each side) plus their
-/// own width. The model checker's pedestrian boxes span the same width.
+/// How wide a band of crossing `k` its pedestrians' boxes sweep: the lateral offsets they keep
+/// (`params.pedestrian.lateral_margin` from each side) plus their own width. The model
+/// checker's pedestrian boxes are this wide.
+pub fn walking_width(map: &Map, params: &Params, k: usize) -> f64 {
+    let spread = (map.crossings[k].width / 2.0 - params.pedestrian.lateral_margin).max(0.0);
+    map.vtypes.ped.width + 2.0 * spread
+}
+
+/// Where crossing `k`'s pedestrians walk over the road: its road part, [`walking_width`] wide.
 pub fn walking_area(map: &Map, params: &Params, k: usize) -> OrientedBox {
     let c = &map.crossings[k];
-    let spread = (c.width / 2.0 - params.pedestrian.lateral_margin).max(0.0);
     let (centre, heading) = c.path.to_world((c.road_start + c.road_end) / 2.0, 0.0);
     OrientedBox::new(
         centre,
         heading,
         c.road_end - c.road_start,
-        map.vtypes.ped.width + 2.0 * spread,
+        walking_width(map, params, k),
     )
 }
 

@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::geometry::OrientedBox;
 use crate::map::Map;
 
 /// A 1-D grid from `lo` to `hi` with `n >= 2` increasing points: uniform, or uniform between
@@ -260,7 +261,7 @@ fn first_over_walking_area(
         .map(|i| front_on_edge - 5.0 + 0.01 * f64::from(i))
         .find(|&s| {
             let (pos, heading) = ego.path.to_world(s, 0.0);
-            crate::geometry::OrientedBox::new(pos, heading, d.length, d.width).overlaps(&area)
+            OrientedBox::new(pos, heading, d.length, d.width).overlaps(&area)
         })
 }
 

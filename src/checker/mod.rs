@@ -180,7 +180,7 @@ impl PsTable {
         match ped.and_then(|p| p.on) {
             Some(on) => {
                 let dir = if on.dir >= 0.0 { 0 } else { 1 };
-                let mut at = vec![on.s];
+                let mut at = Vec::with_capacity(4);
                 if ped_margin > 0.0 {
                     let (lo, hi) = (on.s - ped_margin, on.s + ped_margin);
                     at.extend([lo, hi]);
@@ -190,6 +190,8 @@ impl PsTable {
                             .map(|i| axis.value(i))
                             .filter(|&x| x > lo && x < hi),
                     );
+                } else {
+                    at.push(on.s);
                 }
                 for s in at {
                     let mut w = Vec::with_capacity(2);

@@ -199,16 +199,11 @@ impl Model {
         }
         let mut ped_boxes = Vec::with_capacity(grid.n_ped);
         for (k, c) in map.crossings.iter().enumerate() {
-            let spread = (c.width / 2.0 - params.pedestrian.lateral_margin).max(0.0);
+            let width = crate::behavior::walking_width(map, params, k);
             for dir in 0..2 {
                 for i in 0..grid.ped_s[2 * k + dir].n {
                     let (pos, h) = c.path.to_world(grid.ped_s[2 * k + dir].value(i), 0.0);
-                    ped_boxes.push(OrientedBox::new(
-                        pos,
-                        h,
-                        map.vtypes.ped.length,
-                        map.vtypes.ped.width + 2.0 * spread,
-                    ));
+                    ped_boxes.push(OrientedBox::new(pos, h, map.vtypes.ped.length, width));
                 }
             }
         }
@@ -240,12 +235,12 @@ impl Model {
             grid.ped_weights(k, 1, map.crossings[k].path.length(), w, &mut ped_birth);
         }
 
-        let ped_dims: Vec<(f64, f64)> = map
-            .crossings
-            .iter()
-            .map(|c| {
-                let spread = (c.width / 2.0 - params.pedestrian.lateral_margin).max(0.0);
-                (map.vtypes.ped.length, map.vtypes.ped.width + 2.0 * spread)
+        let ped_dims: Vec<(f64, f64)> = (0..map.crossings.len())
+            .map(|k| {
+                (
+                    map.vtypes.ped.length,
+                    crate::behavior::walking_width(map, params, k),
+                )
             })
             .collect();
         let mut model = Model {
