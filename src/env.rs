@@ -428,14 +428,15 @@ impl<W: World> IntersectionEnv<W> {
         let belief = self.updater.belief();
         let recalled = self.recall.augment(&self.map, self.params.dt, belief);
         let b = recalled.as_ref().unwrap_or(belief);
-        self.ps = self.table.ps_belief(&self.map, b, self.qmdp);
+        let safety = self.table.safety_belief(&self.map, b, self.qmdp);
+        self.ps = safety.ps;
         let warm_up = self.recall.warm_up_action(&self.params, belief);
         self.warming_up = warm_up.is_some();
         self.mask = match warm_up {
             // The masked policies' first model step: the standing ego stays standing, and
             // nothing is charged to the budget.
             Some(wait) => std::array::from_fn(|a| a == wait),
-            None => self.shield.allowed(&self.ps),
+            None => self.shield.allowed_lex(&safety),
         };
         self.decision_belief = recalled;
     }

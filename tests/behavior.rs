@@ -478,3 +478,63 @@ fn a_turning_ego_whose_corner_is_over_the_walking_area_holds_the_kerb_pedestrian
         assert_eq!(at(1.0), p.pedestrian.v_walk, "dir {dir}: walks");
     }
 }
+
+#[test]
+fn a_car_standing_on_a_crossing_holds_its_kerb_pedestrians_at_least_until_its_rear_can_clear_it() {
+    let m = map();
+    let p = Params::default();
+    let c2 = m.crossing_by_id("C_c2").unwrap();
+    let r = m.route_by_id("WE").unwrap();
+    let rc = *m.routes[r]
+        .crossings
+        .iter()
+        .find(|rc| rc.crossing == c2)
+        .unwrap();
+    let far = rc.s + rc.half_extent;
+    let hold = |car: Car| {
+        let idx = SceneIndex::new(&m, &scene(ego_at(&m, 50.0, 0.0), vec![car], vec![]));
+        safeturn::behavior::kerb_hold_time(&m, &p, &idx, c2, |_| 0.0)
+    };
+    // Standing with its rear 2 m short of the far edge: the fastest it can clear it.
+    let a = p.car.a_max + 3.0 * p.car_accel_noise;
+    let s = far - 2.0 + m.vtypes.car.length / 2.0;
+    for known in [true, false] {
+        let t = hold(car_on(&m, "WE", s, 0.0, known));
+        assert!(
+            (t - (2.0 * 2.0 / a).sqrt()).abs() < 1e-9,
+            "known {known}: {t}"
+        );
+    }
+    // Moving, it clears it sooner; past it, or short of it, it holds nobody; the ego never
+    // counts (the model checker resolves its own hold).
+    assert!(hold(car_on(&m, "WE", s, 3.0, true)) < hold(car_on(&m, "WE", s, 0.0, true)));
+    assert_eq!(
+        hold(car_on(&m, "WE", far + m.vtypes.car.length, 0.0, true)),
+        0.0
+    );
+    assert_eq!(
+        hold(car_on(&m, "WE", rc.s - rc.half_extent - 5.0, 0.0, true)),
+        0.0
+    );
+    let idx = SceneIndex::new(&m, &scene(ego_at(&m, 53.0, 0.0), vec![], vec![]));
+    assert_eq!(
+        safeturn::behavior::kerb_hold_time(&m, &p, &idx, c2, |_| 0.0),
+        0.0
+    );
+    // The pedestrians' own rule agrees that it holds them.
+    let ped = ped_on(
+        &m,
+        "C_c2",
+        m.crossings[c2].road_start - m.vtypes.ped.length / 2.0,
+        1.0,
+    );
+    let idx = SceneIndex::new(
+        &m,
+        &scene(
+            ego_at(&m, 30.0, 0.0),
+            vec![car_on(&m, "WE", s, 0.0, true)],
+            vec![ped],
+        ),
+    );
+    assert!(safeturn::behavior::kerb_wait(&m, &p, &idx, c2));
+}

@@ -616,3 +616,73 @@ fn the_noise_interval_of_a_pedestrian_on_the_road_is_its_exact_worst_case() {
     assert_eq!(margins(SensorSpec::EVALUATION), (1.0, 0.0));
     assert_eq!(margins(SensorSpec::PERFECT), (0.0, 0.0));
 }
+
+#[test]
+fn a_kerb_pedestrian_held_by_a_car_on_its_crossing_does_not_hold_the_ego() {
+    // The deadlock of scenario e: the ego stands in the junction just short of the west
+    // crossing's walking area; an eastbound car that waits for it stands on that crossing and
+    // holds its kerb pedestrian (`behavior::kerb_wait`). In the pair (ego, pedestrian) the car
+    // is absent and the pedestrian would step out at once, so without the hold nothing but
+    // waiting is safe, and everybody waits.
+    let map = Map::load_default().unwrap();
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let (t, _) = PsTable::load_or_build(
+        &root.join("cache"),
+        &map,
+        &Params::default(),
+        &CheckerParams::default(),
+        false,
+    )
+    .unwrap();
+    let k = map.crossings.iter().position(|c| c.id == "C_c2").unwrap();
+    let (pos, heading) = map.crossings[k].path.to_world(1.5, 0.0);
+    let kerb_ped = Pedestrian {
+        id: 7,
+        pos,
+        heading,
+        speed: 0.0,
+        on: Some(OnCrossing {
+            crossing: k,
+            s: 1.5,
+            t: 0.0,
+            dir: 1.0,
+        }),
+    };
+    let r = map.route_by_id("WE").unwrap();
+    let (pos, heading) = map.routes[r].pose(44.4);
+    let holder = Car {
+        id: 3,
+        pos,
+        heading,
+        speed: 0.0,
+        route: None,
+    };
+    let alone = Scene {
+        step: 0,
+        ego: ego(&map, 50.76, 0.0),
+        cars: vec![],
+        pedestrians: vec![kerb_ped],
+        obstacles: vec![],
+    };
+    let held = Scene {
+        cars: vec![holder],
+        ..alone.clone()
+    };
+    let ps = |scene: &Scene| {
+        t.safety_belief(
+            &map,
+            &safeturn::belief::Belief::new(scene.clone()),
+            safeturn::belief::Qmdp::Presence,
+        )
+        .ps
+    };
+    let (free, holding) = (ps(&alone), ps(&held));
+    assert!(
+        free[2] > 0.99 && free[3] < 0.5,
+        "a free kerb pedestrian steps out: {free:?}"
+    );
+    assert!(
+        holding[3] > 0.99,
+        "a held one does not, before the ego is over its area: {holding:?}"
+    );
+}

@@ -534,6 +534,52 @@ pub fn kerb_wait(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool
     })
 }
 
+/// How long (s) crossing `k`'s kerb pedestrians stay held at least by the vehicles of `idx`
+/// other than the ego that are on the crossing for [`kerb_wait`]: the time the last of them
+/// needs to bring its rear past the crossing's far edge, accelerating at `a_max` plus three
+/// standard deviations of the drivers' noise from its speed, with its position advanced by
+/// `advance(vehicle)` metres (the sensor's noise). A lower bound whatever the holders do: no
+/// pedestrian of the crossing steps onto the road before it. 0 when no such vehicle is there.
+pub fn kerb_hold_time(
+    map: &Map,
+    params: &Params,
+    idx: &SceneIndex,
+    k: usize,
+    advance: impl Fn(&VehicleView) -> f64,
+) -> f64 {
+    let a = params.car.a_max + 3.0 * params.car_accel_noise;
+    let walk = walking_area(map, params, k);
+    idx.vehicles
+        .iter()
+        .filter(|o| o.agent != Agent::Ego)
+        .filter_map(|o| {
+            // The shortest hold over the vehicle's compatible routes that cross `k`.
+            o.routes
+                .iter()
+                .filter_map(|m| {
+                    let rc = map.routes[m.route]
+                        .crossings
+                        .iter()
+                        .find(|rc| rc.crossing == k)?;
+                    let (front, rear) = (m.s + o.length / 2.0, m.s - o.length / 2.0);
+                    let (near, far) = (rc.s - rc.half_extent, rc.s + rc.half_extent);
+                    let on = if front > near + ON_CROSSING_TOLERANCE {
+                        rear < far
+                    } else {
+                        OrientedBox::new(o.pos, o.heading, o.length, o.width).overlaps(&walk)
+                    };
+                    if !on {
+                        return None;
+                    }
+                    let d = (far - rear - advance(o)).max(0.0);
+                    let v = o.speed.max(0.0);
+                    Some(((v * v + 2.0 * a * d).sqrt() - v) / a)
+                })
+                .min_by(f64::total_cmp)
+        })
+        .fold(0.0, f64::max)
+}
+
 /// How wide a band of crossing `k` its pedestrians' boxes sweep: the lateral offsets they keep
 /// (`params.pedestrian.lateral_margin` from each side) plus their own width. The model
 /// checker's pedestrian boxes are this wide.
@@ -580,13 +626,12 @@ fn kerb_progress(map: &Map, c: &crate::map::Crossing, dir: f64) -> f64 {
     crossing_entry(c, dir) - map.vtypes.ped.length / 2.0
 }
 
-/// Whether pedestrian `p` has stepped past its kerb point onto the road part of its crossing,
-/// and not yet left it: it has decided to cross and walks on.
-pub fn committed_on_road(map: &Map, p: &crate::scene::Pedestrian) -> bool {
+/// Whether pedestrian `p` has stepped past its kerb point: it has decided to cross and walks
+/// on, over the road part and beyond it.
+pub fn past_kerb(map: &Map, p: &crate::scene::Pedestrian) -> bool {
     p.on.is_some_and(|on| {
         let c = &map.crossings[on.crossing];
-        let prog = progress(c, on.s, on.dir).0;
-        !before_kerb(prog, kerb_progress(map, c, on.dir)) && prog < crossing_exit(c, on.dir)
+        !before_kerb(progress(c, on.s, on.dir).0, kerb_progress(map, c, on.dir))
     })
 }
 

@@ -212,8 +212,9 @@ impl Belief {
 
     /// How far (m) along its crossing pedestrian `p` may truly be from where the belief puts
     /// it, either way: [`PED_MARGIN_SIGMAS`] σ of the position noise at its range from the
-    /// ego's front, for a pedestrian on the road part (one who has decided to cross and walks
-    /// through the ego's path). The shield takes the worst P_S over that interval. Zero before
+    /// ego's front, for a pedestrian past its kerb point (one who has decided to cross and walks
+    /// through the ego's path; also once it is observed past the road part, which the noise
+    /// may put it while it still walks in front of the ego). The shield takes the worst P_S over that interval. Zero before
     /// the kerb, where the interval would straddle the pedestrians' decision point and make
     /// every waiting pedestrian one who walks (measured: docs/checker.md), and for a belief
     /// that carries its uncertainty in its hypotheses (or a perfect sensor).
@@ -222,11 +223,45 @@ impl Belief {
         if base == 0.0 && per_m == 0.0 {
             return 0.0;
         }
-        if !crate::behavior::committed_on_road(map, p) {
+        if !crate::behavior::past_kerb(map, p) {
             return 0.0;
         }
         let d = (p.pos - crate::sensor::ego_front(map, &self.scene.ego)).norm();
         PED_MARGIN_SIGMAS * (base + per_m * d)
+    }
+
+    /// Pedestrian `p` as the shield evaluates it, with its noise margin
+    /// ([`Belief::ped_margin`]). A pedestrian before its kerb that the cars on its crossing
+    /// hold there ([`crate::behavior::kerb_hold_time`], on `idx`, the index of the most likely
+    /// scene, the cars' positions advanced by the margin of their own noise) is put back along
+    /// its crossing by the distance it walks in that time: it reaches the kerb no sooner. In
+    /// the decomposed pair the car that holds it is absent, and the pedestrian would step onto
+    /// the road at once.
+    pub fn shield_pedestrian(
+        &self,
+        map: &Map,
+        params: &crate::params::Params,
+        idx: &crate::behavior::SceneIndex,
+        p: &Pedestrian,
+    ) -> (Pedestrian, f64) {
+        let margin = self.ped_margin(map, p);
+        let Some(on) = p.on.filter(|_| !crate::behavior::past_kerb(map, p)) else {
+            return (*p, margin);
+        };
+        let (base, per_m) = self.ped_sigma;
+        let front = crate::sensor::ego_front(map, &self.scene.ego);
+        let hold = crate::behavior::kerb_hold_time(map, params, idx, on.crossing, |o| {
+            PED_MARGIN_SIGMAS * (base + per_m * (o.pos - front).norm())
+        });
+        if hold <= 0.0 {
+            return (*p, margin);
+        }
+        let len = map.crossings[on.crossing].path.length();
+        let mut held = *p;
+        if let Some(h) = held.on.as_mut() {
+            h.s = (on.s - on.dir.signum() * params.pedestrian.v_walk * hold).clamp(0.0, len);
+        }
+        (held, margin)
     }
 
     /// The most likely scene: what a scene-based policy acts on.
@@ -266,18 +301,30 @@ impl Belief {
     pub fn qmdp_min<const N: usize>(
         &self,
         weighting: Qmdp,
-        mut f: impl FnMut(Option<&Car>, Option<&Pedestrian>) -> [f64; N],
+        f: impl FnMut(Option<&Car>, Option<&Pedestrian>) -> [f64; N],
     ) -> [f64; N] {
+        let mut out = [f64::INFINITY; N];
+        self.qmdp_pairs(weighting, f, |v| {
+            for (o, x) in out.iter_mut().zip(v) {
+                *o = o.min(x);
+            }
+        });
+        out
+    }
+
+    /// The values [`Belief::qmdp_min`] takes the min of, one call of `each` per pair (the
+    /// scene with no road user first).
+    pub fn qmdp_pairs<const N: usize>(
+        &self,
+        weighting: Qmdp,
+        mut f: impl FnMut(Option<&Car>, Option<&Pedestrian>) -> [f64; N],
+        mut each: impl FnMut([f64; N]),
+    ) {
         let cars: Vec<Weighed<'_, Car>> = weighed(weighting, &self.cars, self.threshold);
         let peds: Vec<Weighed<'_, Pedestrian>> =
             weighed(weighting, &self.pedestrians, self.threshold);
         let absent = f(None, None);
-        let mut out = absent;
-        let mut fold = |v: [f64; N]| {
-            for (o, x) in out.iter_mut().zip(v) {
-                *o = o.min(x);
-            }
-        };
+        each(absent);
         // Each track alone (the other entity absent): the mean over its hypotheses.
         let car_alone: Vec<[f64; N]> = cars
             .iter()
@@ -293,7 +340,7 @@ impl Belief {
             .zip(&car_alone)
             .chain(peds.iter().map(|p| p.presence).zip(&ped_alone))
         {
-            fold(mix(&[(t, *m), (1.0 - t, absent)]));
+            each(mix(&[(t, *m), (1.0 - t, absent)]));
         }
         for (c, mc) in cars.iter().zip(&car_alone) {
             for (p, mp) in peds.iter().zip(&ped_alone) {
@@ -301,7 +348,7 @@ impl Belief {
                 // Hypothesis k of each track; a track with fewer repeats them cyclically.
                 let both = mean(n, |k| f(c.hyps[k % c.hyps.len()], p.hyps[k % p.hyps.len()]));
                 let (rc, rp) = (c.presence, p.presence);
-                fold(mix(&[
+                each(mix(&[
                     (rc * rp, both),
                     (rc * (1.0 - rp), *mc),
                     ((1.0 - rc) * rp, *mp),
@@ -309,7 +356,6 @@ impl Belief {
                 ]));
             }
         }
-        out
     }
 }
 

@@ -41,6 +41,11 @@ const REGISTRATION_EPS: f64 = 1e-6;
 /// Anchors closer than this to another node are merged into it (m).
 const ANCHOR_MERGE: f64 = 0.2;
 
+/// How far before an edge of the model (a position where what the road users do changes at
+/// once) its second node lies (m): the grid resolves both sides of the step, and interpolation
+/// smears it over no more than this.
+const EDGE_GAP: f64 = 0.01;
+
 impl Axis {
     /// Points spaced at most `res` apart, both ends included.
     pub fn covering(lo: f64, hi: f64, res: f64) -> Self {
@@ -56,11 +61,27 @@ impl Axis {
     /// Every anchor inside [lo, hi] is a node; the gaps between consecutive anchors (and the
     /// ends) are split uniformly so that no two nodes are more than `res` apart.
     pub fn anchored(lo: f64, hi: f64, anchors: &[f64], res: f64) -> Self {
+        Self::anchored_with_edges(lo, hi, anchors, &[], res)
+    }
+
+    /// [`Axis::anchored`] with, for every edge x (a step in the model), the nodes x and
+    /// x − [`EDGE_GAP`]; anchors within [`ANCHOR_MERGE`] of an edge merge into it.
+    pub fn anchored_with_edges(lo: f64, hi: f64, anchors: &[f64], edges: &[f64], res: f64) -> Self {
+        let edges: Vec<f64> = edges
+            .iter()
+            .copied()
+            .filter(|&x| x - EDGE_GAP > lo && x < hi)
+            .collect();
+        let near_edge = |a: f64| {
+            edges
+                .iter()
+                .any(|&x| a > x - EDGE_GAP - ANCHOR_MERGE && a < x + ANCHOR_MERGE)
+        };
         let mut knots: Vec<f64> = vec![lo];
         let mut inner: Vec<f64> = anchors
             .iter()
             .copied()
-            .filter(|&a| a > lo && a < hi)
+            .filter(|&a| a > lo && a < hi && !near_edge(a))
             .collect();
         inner.sort_by(f64::total_cmp);
         for a in inner {
@@ -68,6 +89,11 @@ impl Axis {
                 knots.push(a);
             }
         }
+        for &x in &edges {
+            knots.extend([x - EDGE_GAP, x]);
+        }
+        knots.sort_by(f64::total_cmp);
+        knots.dedup();
         knots.push(hi);
         let mut points = vec![lo];
         for w in knots.windows(2) {
@@ -282,15 +308,18 @@ impl Grid {
             // Just past the start: the ego's front on the junction, where priority cars wait
             // for it (behaviour::front_on_junction).
             let mut anchors = vec![junction_end, start + ON_JUNCTION_NODE];
+            let mut edges = Vec::new();
             for c in &ego.foes {
                 anchors.extend([c.start, c.end]);
             }
             for c in &ego.crossings {
                 anchors.extend([c.s - c.half_extent - half, c.s + c.half_extent + half]);
                 // Where the ego's box first reaches the crossing's walking area: from there its
-                // pedestrians wait at the kerb for it (`behavior::kerb_wait`).
+                // pedestrians wait at the kerb for it, and those on the road walk into it
+                // (`behavior::kerb_wait`). An edge: a node on each side, or a standing ego
+                // short of it is interpolated with one that the walkers hit.
                 if let Some(s) = first_over_walking_area(map, params, c) {
-                    anchors.push(s);
+                    edges.push(s);
                 }
                 // Where the crossing's pedestrians start and stop registering the ego
                 // (`behavior::pedestrian_speed`: its front more than PED_VEHICLE_GAP short of the
@@ -306,7 +335,7 @@ impl Grid {
                     ]);
                 }
             }
-            Axis::anchored(start, ego.window_exit_s, &anchors, res.pos)
+            Axis::anchored_with_edges(start, ego.window_exit_s, &anchors, &edges, res.pos)
         } else {
             Axis::covering(start, ego.window_exit_s, res.pos)
         };
@@ -493,6 +522,21 @@ mod tests {
         assert_eq!(Axis::covering(0.0, 10.0, 2.0).n, 6);
         assert_eq!(Axis::covering(0.0, 9.0, 2.0).n, 6);
         assert_eq!(a.value(5), 10.0);
+    }
+
+    #[test]
+    fn an_edge_has_a_node_on_each_side() {
+        let a = Axis::anchored_with_edges(0.0, 10.0, &[1.5, 5.1, 8.5], &[5.0], 1.0);
+        let p = a.points();
+        assert!(p.contains(&5.0) && p.contains(&(5.0 - EDGE_GAP)), "{p:?}");
+        assert!(
+            !p.contains(&5.1),
+            "an anchor next to an edge merges into it: {p:?}"
+        );
+        assert!(p.contains(&1.5) && p.contains(&8.5), "{p:?}");
+        for w in p.windows(2) {
+            assert!(w[1] > w[0] && w[1] - w[0] <= 1.0 + 1e-12, "{p:?}");
+        }
     }
 
     #[test]

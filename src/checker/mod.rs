@@ -250,19 +250,21 @@ impl PsTable {
     /// Scene decomposition (paper §III-D): P_S over every (car or absent) × (pedestrian or
     /// absent) canonical scene, combined with min. Adding an entity never raises it.
     pub fn ps_scene(&self, map: &Map, scene: &Scene) -> [f64; 4] {
+        self.safety_scene(map, scene).ps
+    }
+
+    /// [`PsTable::ps_scene`] with its decisive part ([`Safety`]).
+    pub fn safety_scene(&self, map: &Map, scene: &Scene) -> Safety {
         let cars: Vec<Option<&Car>> = std::iter::once(None)
             .chain(scene.cars.iter().map(Some))
             .collect();
         let peds: Vec<Option<&Pedestrian>> = std::iter::once(None)
             .chain(scene.pedestrians.iter().map(Some))
             .collect();
-        let mut out = [1.0f64; 4];
+        let mut out = Safety::default();
         for c in &cars {
             for p in &peds {
-                let ps = self.ps_pair(map, scene, *c, *p);
-                for a in 0..4 {
-                    out[a] = out[a].min(ps[a]);
-                }
+                out.fold(&self.ps_pair(map, scene, *c, *p));
             }
         }
         out
@@ -279,11 +281,87 @@ impl PsTable {
         belief: &crate::belief::Belief,
         weighting: crate::belief::Qmdp,
     ) -> [f64; 4] {
+        self.safety_belief(map, belief, weighting).ps
+    }
+
+    /// [`PsTable::ps_belief`] with its decisive part ([`Safety`]).
+    pub fn safety_belief(
+        &self,
+        map: &Map,
+        belief: &crate::belief::Belief,
+        weighting: crate::belief::Qmdp,
+    ) -> Safety {
         let scene = belief.most_likely();
-        belief.qmdp_min(weighting, |c, p| {
-            let margin = p.map_or(0.0, |p| belief.ped_margin(map, p));
-            self.ps_pair_within(map, scene, c, p, margin)
-        })
+        let idx = crate::behavior::SceneIndex::new(map, scene);
+        let mut out = Safety::default();
+        belief.qmdp_pairs(
+            weighting,
+            |c, p| self.ps_pair_belief(map, belief, &idx, c, p),
+            |v| out.fold(&v),
+        );
+        out
+    }
+
+    /// P_S of one pair of a belief as the shield evaluates it: the pedestrian as
+    /// [`crate::belief::Belief::shield_pedestrian`] puts it, at its worst over its noise margin.
+    pub fn ps_pair_belief(
+        &self,
+        map: &Map,
+        belief: &crate::belief::Belief,
+        idx: &crate::behavior::SceneIndex,
+        car: Option<&Car>,
+        ped: Option<&Pedestrian>,
+    ) -> [f64; 4] {
+        let scene = belief.most_likely();
+        match ped {
+            Some(p) => {
+                let (p, margin) = belief.shield_pedestrian(map, &self.meta.params, idx, p);
+                self.ps_pair_within(map, scene, car, Some(&p), margin)
+            }
+            None => self.ps_pair_within(map, scene, car, None, 0.0),
+        }
+    }
+}
+
+/// P_S of each action over the decomposed pairs and its decisive part. `ps` is the min over
+/// the pairs; `decisive` the min over the pairs whose P_S depends on the action (spread over
+/// the actions more than [`FLAT`]). A pair the ego cannot influence, a road user that (in the
+/// model) hits it whatever it does, does not tell the actions apart, and with it alone every
+/// action would tie; the shield breaks such ties with the rest ([`Shield::allowed_lex`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Safety {
+    pub ps: [f64; 4],
+    pub decisive: [f64; 4],
+}
+
+impl Default for Safety {
+    /// The empty min: nothing folded yet.
+    fn default() -> Self {
+        Safety {
+            ps: [1.0; 4],
+            decisive: [1.0; 4],
+        }
+    }
+}
+
+/// Spread of a pair's P_S over the actions up to which the ego cannot influence it.
+pub const FLAT: f64 = 1e-4;
+
+impl Safety {
+    /// Folds one pair's P_S into both mins.
+    pub fn fold(&mut self, v: &[f64]) {
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
+                (l.min(x), h.max(x))
+            });
+        let flat = hi - lo <= FLAT;
+        for (a, &x) in v.iter().take(4).enumerate() {
+            self.ps[a] = self.ps[a].min(x);
+            if !flat {
+                self.decisive[a] = self.decisive[a].min(x);
+            }
+        }
     }
 }
 

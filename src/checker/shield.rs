@@ -104,6 +104,35 @@ impl Shield {
         }
     }
 
+    /// [`Shield::allowed`] on `safety.ps`, narrowed to the allowed actions whose decisive P_S
+    /// (the pairs the ego's action influences, [`super::Safety`]) is best within the same
+    /// tolerance: with the remaining slack for the budget shield, and for the threshold shield
+    /// only when nothing clears λ (its fallback, the safest action). When a road user that the
+    /// model says hits the ego whatever it does ties every action, the rest decide, instead of
+    /// every action being allowed.
+    pub fn allowed_lex(&mut self, safety: &super::Safety) -> [bool; 4] {
+        let allowed = self.allowed(&safety.ps);
+        let narrow = |among: [bool; 4], tol: f64| {
+            let best = (0..4)
+                .filter(|&a| among[a])
+                .map(|a| safety.decisive[a])
+                .fold(f64::NEG_INFINITY, f64::max);
+            std::array::from_fn(|a| among[a] && best - safety.decisive[a] <= tol + TIE)
+        };
+        match self.kind {
+            ShieldKind::Budget => narrow(allowed, self.slack.unwrap_or(0.0)),
+            ShieldKind::Threshold if safety.ps.iter().all(|&p| p <= self.threshold) => {
+                // The fallback: the safest action, ties broken by the decisive pairs, then the
+                // fastest.
+                let best = safety.ps.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let tied = narrow(std::array::from_fn(|a| best - safety.ps[a] <= TIE), 0.0);
+                let fastest = (0..4).rev().find(|&a| tied[a]).unwrap_or(0);
+                std::array::from_fn(|a| a == fastest)
+            }
+            ShieldKind::Threshold => allowed,
+        }
+    }
+
     /// Charges the action taken (one call per decision, after `allowed`).
     pub fn commit(&mut self, ps: &[f64; 4], action: usize) {
         if let (ShieldKind::Budget, Some(m)) = (self.kind, self.slack.as_mut()) {
@@ -116,6 +145,35 @@ impl Shield {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_pair_the_ego_cannot_influence_does_not_allow_every_action() {
+        // One road user hits the ego whatever it does (P_S 0 for every action): the min ties
+        // every action; the other pair, where accelerating is unsafe, decides.
+        let mut safety = crate::checker::Safety::default();
+        safety.fold(&[0.0; 4]);
+        safety.fold(&[1.0, 1.0, 1.0, 0.9]);
+        assert_eq!(safety.ps, [0.0; 4]);
+        assert_eq!(safety.decisive, [1.0, 1.0, 1.0, 0.9]);
+        for kind in [ShieldKind::Budget, ShieldKind::Threshold] {
+            let mut s = Shield::new(kind, 0.99);
+            if kind == ShieldKind::Budget {
+                assert_eq!(s.allowed(&safety.ps), [true; 4]);
+            }
+            let narrowed = s.allowed_lex(&safety);
+            assert!(!narrowed[3] && narrowed[2], "{kind:?}: {narrowed:?}");
+        }
+        let mut s = Shield::new(ShieldKind::Threshold, 0.99);
+        let clear = crate::checker::Safety {
+            ps: [1.0, 1.0, 0.995, 0.995],
+            decisive: [1.0, 1.0, 0.995, 0.995],
+        };
+        assert_eq!(
+            s.allowed_lex(&clear),
+            [true; 4],
+            "above λ the threshold shield is unchanged"
+        );
+    }
 
     #[test]
     fn budget_is_spent_and_then_only_the_safest_actions_remain() {

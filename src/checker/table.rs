@@ -21,10 +21,11 @@ pub const FORMAT_VERSION: u32 = 1;
 /// tables are rebuilt (2: collisions swept along each step; 3: stopping points as nodes;
 /// 4: a node with the ego's front just on the junction; 5: the pedestrians' kerb decision
 /// of the paper, `behavior::kerb_wait`; 6: a vehicle whose box is over a crossing's walking
-/// area holds its kerb pedestrians, and the ego's first such position is a node; the
+/// area holds its kerb pedestrians, and the ego's first such position is a node; 7: that
+/// position is an edge, with a node 1 cm short of it too; the
 /// pedestrian registration thresholds as nodes are `Resolution::registration_nodes`, part of
 /// the key).
-pub const MODEL_VERSION: u32 = 6;
+pub const MODEL_VERSION: u32 = 7;
 const SCALE: f64 = 65535.0;
 
 /// Rounds down, so stored values stay lower bounds.

@@ -15,8 +15,8 @@ use std::sync::Arc;
 use super::recall::Recall;
 use super::{Hold, HoldMode, Policy};
 use crate::belief::{Belief, Qmdp};
-use crate::checker::SharedTable;
 use crate::checker::shield::{Shield, ShieldKind};
+use crate::checker::{Safety, SharedTable};
 use crate::map::Map;
 use crate::params::Params;
 use crate::rl::features::features;
@@ -141,26 +141,40 @@ impl DecomposedQ {
         self.decide_belief(map, &Belief::new(scene.clone()))
     }
 
-    /// Fused Q and P_S over a belief: QMDP over each track's hypotheses, min over the pairs.
-    pub fn values(&self, map: &Map, belief: &Belief) -> ([f32; 4], [f64; 4]) {
+    /// Fused Q and P_S over a belief: QMDP over each track's hypotheses, min over the pairs
+    /// (P_S with its decisive part, [`Safety`]).
+    pub fn values(&self, map: &Map, belief: &Belief) -> ([f32; 4], Safety) {
         let scene = belief.most_likely();
         let ego = &scene.ego;
-        let fused = belief.qmdp_min::<8>(self.qmdp, |c, p| {
-            let q = self.net.q(&features(map, ego, c, p));
-            let ps = self.table.as_ref().map_or([1.0; 4], |t| {
-                let margin = p.map_or(0.0, |p| belief.ped_margin(map, p));
-                t.ps_pair_within(map, scene, c, p, margin)
-            });
-            let mut v = [0.0; 8];
-            for a in 0..4 {
-                v[a] = f64::from(q[a]);
-                v[4 + a] = ps[a];
-            }
-            v
-        });
-        let q = std::array::from_fn(|a| fused[a] as f32);
-        let ps = std::array::from_fn(|a| fused[4 + a]);
-        (q, ps)
+        let mut q = [f64::INFINITY; 4];
+        let mut safety = Safety::default();
+        let idx = self
+            .table
+            .as_ref()
+            .map(|_| crate::behavior::SceneIndex::new(map, scene));
+        belief.qmdp_pairs(
+            self.qmdp,
+            |c, p| {
+                let qa = self.net.q(&features(map, ego, c, p));
+                let ps = match (&self.table, &idx) {
+                    (Some(t), Some(idx)) => t.ps_pair_belief(map, belief, idx, c, p),
+                    _ => [1.0; 4],
+                };
+                let mut v = [0.0; 8];
+                for a in 0..4 {
+                    v[a] = f64::from(qa[a]);
+                    v[4 + a] = ps[a];
+                }
+                v
+            },
+            |v| {
+                for a in 0..4 {
+                    q[a] = q[a].min(v[a]);
+                }
+                safety.fold(&v[4..]);
+            },
+        );
+        (std::array::from_fn(|a| q[a] as f32), safety)
     }
 
     /// One decision over a belief (see [`DecomposedQ::decide`]).
@@ -169,9 +183,10 @@ impl DecomposedQ {
         map: &Map,
         belief: &Belief,
     ) -> (usize, [f32; 4], [f64; 4], [bool; 4]) {
-        let (q, ps) = self.values(map, belief);
+        let (q, safety) = self.values(map, belief);
+        let ps = safety.ps;
         let mask = match &mut self.shield {
-            Some(s) => s.allowed(&ps),
+            Some(s) => s.allowed_lex(&safety),
             None => [true; 4],
         };
         let a = masked_argmax(&q, &mask);
@@ -217,8 +232,11 @@ impl Policy for DecomposedQ {
                 .recall
                 .as_ref()
                 .and_then(|r| r.augment(map, params.dt, belief));
-            let ps = table.ps_belief(map, b.as_ref().unwrap_or(belief), self.qmdp);
-            let bad = self.shield.as_mut().is_some_and(|s| !s.allowed(&ps)[a]);
+            let safety = table.safety_belief(map, b.as_ref().unwrap_or(belief), self.qmdp);
+            let bad = self
+                .shield
+                .as_mut()
+                .is_some_and(|s| !s.allowed_lex(&safety)[a]);
             if hold.strike(bad, super::INTERRUPT_STRIKES) {
                 hold.interrupt();
             }

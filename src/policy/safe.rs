@@ -54,8 +54,9 @@ impl SafeRuleBased {
         belief: &Belief,
     ) -> (usize, [f64; 4], [bool; 4]) {
         let a = self.rule.act(map, params, belief);
-        let ps = self.table.ps_belief(map, belief, self.qmdp);
-        let allowed = self.shield.allowed(&ps);
+        let safety = self.table.safety_belief(map, belief, self.qmdp);
+        let ps = safety.ps;
+        let allowed = self.shield.allowed_lex(&safety);
         let chosen = if allowed[a] {
             a
         } else {
@@ -86,10 +87,10 @@ impl Policy for SafeRuleBased {
         let mut recalled = None;
         if let (Some(a), HoldMode::Interruptible) = (hold.held(), self.hold_mode) {
             let b = self.recall.augment(map, params.dt, belief);
-            let ps = self
+            let safety = self
                 .table
-                .ps_belief(map, b.as_ref().unwrap_or(belief), self.qmdp);
-            let bad = !self.shield.allowed(&ps)[a];
+                .safety_belief(map, b.as_ref().unwrap_or(belief), self.qmdp);
+            let bad = !self.shield.allowed_lex(&safety)[a];
             if hold.strike(bad, super::INTERRUPT_STRIKES) {
                 hold.interrupt();
             }

@@ -227,8 +227,9 @@ impl CanonicalEnv {
         let x = features(&self.map, &s.ego, s.cars.first(), s.pedestrians.first());
         let mask = match (&self.table, &mut self.shield) {
             (Some(t), Some(sh)) => {
-                self.ps = t.ps_scene(&self.map, s);
-                sh.allowed(&self.ps)
+                let safety = t.safety_scene(&self.map, s);
+                self.ps = safety.ps;
+                sh.allowed_lex(&safety)
             }
             _ => [true; 4],
         };
