@@ -264,12 +264,17 @@ impl Sensor {
             let (sp, sv) = (self.pos_sigma(d), self.vel_sigma(d));
             let pos = p.pos + Vec2::new(sp * self.normal(), sp * self.normal());
             let speed = (p.speed + sv * self.normal()).max(0.0);
-            let on = map.match_crossing(pos, p.heading).map(|m| OnCrossing {
-                crossing: m.crossing,
-                s: m.s,
-                t: m.t,
-                dir: m.dir,
-            });
+            // Within the noise's reach of a crossing, the pedestrian is on it: dropped, it
+            // would be no pedestrian at all to the shield.
+            let slack = crate::belief::PED_MARGIN_SIGMAS * sp;
+            let on = map
+                .match_crossing_within(pos, p.heading, slack)
+                .map(|m| OnCrossing {
+                    crossing: m.crossing,
+                    s: m.s.clamp(0.0, map.crossings[m.crossing].path.length()),
+                    t: m.t,
+                    dir: m.dir,
+                });
             pedestrians.push(Pedestrian {
                 id: p.id,
                 pos,

@@ -264,7 +264,8 @@ impl PsTable {
         let mut out = Safety::default();
         for c in &cars {
             for p in &peds {
-                out.fold(&self.ps_pair(map, scene, *c, *p));
+                let ps = self.ps_pair(map, scene, *c, *p);
+                out.fold(&ps, &ps);
             }
         }
         out
@@ -296,14 +297,21 @@ impl PsTable {
         let mut out = Safety::default();
         belief.qmdp_pairs(
             weighting,
-            |c, p| self.ps_pair_belief(map, belief, &idx, c, p),
-            |v| out.fold(&v),
+            |c, p| {
+                let (worst, nominal) = self.ps_pair_belief(map, belief, &idx, c, p);
+                let mut v = [0.0; 8];
+                v[..4].copy_from_slice(&worst);
+                v[4..].copy_from_slice(&nominal);
+                v
+            },
+            |v| out.fold(&v[..4], &v[4..]),
         );
         out
     }
 
-    /// P_S of one pair of a belief as the shield evaluates it: the pedestrian as
-    /// [`crate::belief::Belief::shield_pedestrian`] puts it, at its worst over its noise margin.
+    /// P_S of one pair of a belief as the shield evaluates it, at its worst over the
+    /// pedestrian's noise margin and at its nominal position (no margin): the pedestrian as
+    /// [`crate::belief::Belief::shield_pedestrian`] puts it.
     pub fn ps_pair_belief(
         &self,
         map: &Map,
@@ -311,27 +319,39 @@ impl PsTable {
         idx: &crate::behavior::SceneIndex,
         car: Option<&Car>,
         ped: Option<&Pedestrian>,
-    ) -> [f64; 4] {
+    ) -> ([f64; 4], [f64; 4]) {
         let scene = belief.most_likely();
         match ped {
             Some(p) => {
                 let (p, margin) = belief.shield_pedestrian(map, &self.meta.params, idx, p);
-                self.ps_pair_within(map, scene, car, Some(&p), margin)
+                let nominal = self.ps_pair_within(map, scene, car, Some(&p), 0.0);
+                if margin > 0.0 {
+                    let worst = self.ps_pair_within(map, scene, car, Some(&p), margin);
+                    (worst, nominal)
+                } else {
+                    (nominal, nominal)
+                }
             }
-            None => self.ps_pair_within(map, scene, car, None, 0.0),
+            None => {
+                let ps = self.ps_pair_within(map, scene, car, None, 0.0);
+                (ps, ps)
+            }
         }
     }
 }
 
-/// P_S of each action over the decomposed pairs and its decisive part. `ps` is the min over
-/// the pairs; `decisive` the min over the pairs whose P_S depends on the action (spread over
-/// the actions more than [`FLAT`]). A pair the ego cannot influence, a road user that (in the
-/// model) hits it whatever it does, does not tell the actions apart, and with it alone every
-/// action would tie; the shield breaks such ties with the rest ([`Shield::allowed_lex`]).
+/// P_S of each action over the decomposed pairs, as the shield ranks the actions. `ps` is the
+/// min over the pairs, each at its worst over the pedestrian's noise margin; `decisive` the
+/// min over the pairs whose P_S depends on the action (spread over the actions more than
+/// [`FLAT`]); `nominal` the min over the pairs at the pedestrians' observed positions. A pair
+/// the ego cannot influence, a road user that (in the model) hits it whatever it does, does
+/// not tell the actions apart, and with it alone every action would tie; the shield breaks
+/// such ties with the rest, then with the nominal values ([`Shield::allowed_lex`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Safety {
     pub ps: [f64; 4],
     pub decisive: [f64; 4],
+    pub nominal: [f64; 4],
 }
 
 impl Default for Safety {
@@ -340,6 +360,7 @@ impl Default for Safety {
         Safety {
             ps: [1.0; 4],
             decisive: [1.0; 4],
+            nominal: [1.0; 4],
         }
     }
 }
@@ -348,16 +369,18 @@ impl Default for Safety {
 pub const FLAT: f64 = 1e-4;
 
 impl Safety {
-    /// Folds one pair's P_S into both mins.
-    pub fn fold(&mut self, v: &[f64]) {
-        let (lo, hi) = v
+    /// Folds one pair's P_S (at its worst over the noise margin, and nominal) into the mins.
+    pub fn fold(&mut self, worst: &[f64], nominal: &[f64]) {
+        let (lo, hi) = worst
             .iter()
+            .take(4)
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &x| {
                 (l.min(x), h.max(x))
             });
         let flat = hi - lo <= FLAT;
-        for (a, &x) in v.iter().take(4).enumerate() {
+        for (a, (&x, &n)) in worst.iter().zip(nominal).take(4).enumerate() {
             self.ps[a] = self.ps[a].min(x);
+            self.nominal[a] = self.nominal[a].min(n);
             if !flat {
                 self.decisive[a] = self.decisive[a].min(x);
             }

@@ -104,12 +104,14 @@ impl Shield {
         }
     }
 
-    /// [`Shield::allowed`] on `safety.ps`, narrowed to the allowed actions whose decisive P_S
-    /// (the pairs the ego's action influences, [`super::Safety`]) is best within the same
-    /// tolerance: with the remaining slack for the budget shield, and for the threshold shield
-    /// only when nothing clears λ (its fallback, the safest action). When a road user that the
-    /// model says hits the ego whatever it does ties every action, the rest decide, instead of
-    /// every action being allowed.
+    /// [`Shield::allowed`] on `safety.ps`, narrowed by the decisive P_S (the pairs the ego's
+    /// action influences, [`super::Safety`]): for the budget shield, to the allowed actions
+    /// whose decisive P_S is best within the remaining slack. When no action clears λ, both
+    /// shields fall back to one action: the safest, ties broken by the decisive pairs, then
+    /// by the nominal P_S (the pedestrians at their observed positions), then by the hardest
+    /// braking. So a road user that, in the model, hits the ego whatever
+    /// it does (every action tied) leaves the choice to the rest and, failing that, to the
+    /// brakes, never to the agent's wish to go.
     pub fn allowed_lex(&mut self, safety: &super::Safety) -> [bool; 4] {
         let allowed = self.allowed(&safety.ps);
         let narrow = |among: [bool; 4], tol: f64| {
@@ -119,16 +121,21 @@ impl Shield {
                 .fold(f64::NEG_INFINITY, f64::max);
             std::array::from_fn(|a| among[a] && best - safety.decisive[a] <= tol + TIE)
         };
+        let best = safety.ps.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if best <= self.threshold {
+            let tied = narrow(std::array::from_fn(|a| best - safety.ps[a] <= TIE), 0.0);
+            let nominal = (0..4)
+                .filter(|&a| tied[a])
+                .map(|a| safety.nominal[a])
+                .fold(f64::NEG_INFINITY, f64::max);
+            let tied: [bool; 4] =
+                std::array::from_fn(|a| tied[a] && nominal - safety.nominal[a] <= TIE);
+            // Actions are ordered by acceleration: the first is the hardest braking.
+            let brake = (0..4).find(|&a| tied[a]).unwrap_or(0);
+            return std::array::from_fn(|a| a == brake);
+        }
         match self.kind {
             ShieldKind::Budget => narrow(allowed, self.slack.unwrap_or(0.0)),
-            ShieldKind::Threshold if safety.ps.iter().all(|&p| p <= self.threshold) => {
-                // The fallback: the safest action, ties broken by the decisive pairs, then the
-                // fastest.
-                let best = safety.ps.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                let tied = narrow(std::array::from_fn(|a| best - safety.ps[a] <= TIE), 0.0);
-                let fastest = (0..4).rev().find(|&a| tied[a]).unwrap_or(0);
-                std::array::from_fn(|a| a == fastest)
-            }
             ShieldKind::Threshold => allowed,
         }
     }
@@ -149,10 +156,11 @@ mod tests {
     #[test]
     fn a_pair_the_ego_cannot_influence_does_not_allow_every_action() {
         // One road user hits the ego whatever it does (P_S 0 for every action): the min ties
-        // every action; the other pair, where accelerating is unsafe, decides.
+        // every action; the other pair, where accelerating is unsafe, decides, and of the
+        // actions it leaves the fallback takes the hardest braking.
         let mut safety = crate::checker::Safety::default();
-        safety.fold(&[0.0; 4]);
-        safety.fold(&[1.0, 1.0, 1.0, 0.9]);
+        safety.fold(&[0.0; 4], &[0.0; 4]);
+        safety.fold(&[1.0, 1.0, 1.0, 0.9], &[1.0, 1.0, 1.0, 0.9]);
         assert_eq!(safety.ps, [0.0; 4]);
         assert_eq!(safety.decisive, [1.0, 1.0, 1.0, 0.9]);
         for kind in [ShieldKind::Budget, ShieldKind::Threshold] {
@@ -160,13 +168,31 @@ mod tests {
             if kind == ShieldKind::Budget {
                 assert_eq!(s.allowed(&safety.ps), [true; 4]);
             }
-            let narrowed = s.allowed_lex(&safety);
-            assert!(!narrowed[3] && narrowed[2], "{kind:?}: {narrowed:?}");
+            assert_eq!(
+                s.allowed_lex(&safety),
+                [true, false, false, false],
+                "{kind:?}"
+            );
         }
+        // Nothing else tells them apart: the brakes.
+        let mut doomed = crate::checker::Safety::default();
+        doomed.fold(&[0.0; 4], &[0.0; 4]);
+        assert_eq!(doomed.decisive, [1.0; 4]);
+        let mut s = Shield::new(ShieldKind::Budget, 0.99);
+        assert_eq!(s.allowed_lex(&doomed), [true, false, false, false]);
+        // One action clearly safest: that one.
+        let mut one = crate::checker::Safety::default();
+        one.fold(&[0.5, 0.6, 0.7, 0.2], &[0.5, 0.6, 0.7, 0.2]);
+        // Tied at their worst, the nominal values decide.
+        let mut racing = crate::checker::Safety::default();
+        racing.fold(&[0.0; 4], &[0.2, 0.4, 0.6, 0.8]);
+        assert_eq!(s.allowed_lex(&racing), [false, false, false, true]);
+        assert_eq!(s.allowed_lex(&one), [false, false, true, false]);
         let mut s = Shield::new(ShieldKind::Threshold, 0.99);
         let clear = crate::checker::Safety {
             ps: [1.0, 1.0, 0.995, 0.995],
             decisive: [1.0, 1.0, 0.995, 0.995],
+            nominal: [1.0, 1.0, 0.995, 0.995],
         };
         assert_eq!(
             s.allowed_lex(&clear),

@@ -928,10 +928,22 @@ impl Map {
 
     /// The crossing a pedestrian pose belongs to, if any (nearest centre line first).
     pub fn match_crossing(&self, pos: Vec2, heading: f64) -> Option<CrossingMatch> {
+        self.match_crossing_within(pos, heading, 0.0)
+    }
+
+    /// [`Map::match_crossing`] for a pose known to within `slack` metres (a noisy
+    /// observation): the crossing may be that much farther away.
+    pub fn match_crossing_within(
+        &self,
+        pos: Vec2,
+        heading: f64,
+        slack: f64,
+    ) -> Option<CrossingMatch> {
         let mut best: Option<CrossingMatch> = None;
+        let reach = 1.0 + slack.max(0.0);
         for (k, c) in self.crossings.iter().enumerate() {
             let f = c.path.project(pos);
-            if f.s < -1.0 || f.s > c.path.length() + 1.0 || f.t.abs() > c.width / 2.0 + 1.0 {
+            if f.s < -reach || f.s > c.path.length() + reach || f.t.abs() > c.width / 2.0 + reach {
                 continue;
             }
             if best.is_none_or(|b| f.t.abs() < b.t.abs()) {

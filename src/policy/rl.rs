@@ -156,14 +156,15 @@ impl DecomposedQ {
             self.qmdp,
             |c, p| {
                 let qa = self.net.q(&features(map, ego, c, p));
-                let ps = match (&self.table, &idx) {
+                let (worst, nominal) = match (&self.table, &idx) {
                     (Some(t), Some(idx)) => t.ps_pair_belief(map, belief, idx, c, p),
-                    _ => [1.0; 4],
+                    _ => ([1.0; 4], [1.0; 4]),
                 };
-                let mut v = [0.0; 8];
+                let mut v = [0.0; 12];
                 for a in 0..4 {
                     v[a] = f64::from(qa[a]);
-                    v[4 + a] = ps[a];
+                    v[4 + a] = worst[a];
+                    v[8 + a] = nominal[a];
                 }
                 v
             },
@@ -171,7 +172,7 @@ impl DecomposedQ {
                 for a in 0..4 {
                     q[a] = q[a].min(v[a]);
                 }
-                safety.fold(&v[4..]);
+                safety.fold(&v[4..8], &v[8..]);
             },
         );
         (std::array::from_fn(|a| q[a] as f32), safety)
