@@ -67,8 +67,9 @@ fn the_budget_holds_for_every_risk_per_decision() {
 /// episodes of each scenario at a fixed seed that was not used in development, with the
 /// previous-observation belief. a–d: no collision. e (several cars and pedestrians at once,
 /// where the decomposition's min over pairs is not a bound on the joint risk) is not yet
-/// collision-free: it is held to 1 % (measured 0.1-0.3 %) as a regression bound, and safe-RL
-/// to the goal in 97 % of it.
+/// collision-free: it is held to 0.1 % (two collisions; measured 0.01-0.03 % in 10,000
+/// episodes, 0.2-0.3 % with model version 6) as a regression bound, and safe-RL to the goal
+/// in 97 % of it.
 #[test]
 fn masked_policies_do_not_collide_in_the_mirror() {
     use std::sync::Arc;
@@ -116,8 +117,8 @@ fn masked_policies_do_not_collide_in_the_mirror() {
                 &bar,
             )
             .unwrap();
-            // e is not collision-free yet (0.1-0.3 % in 10,000 episodes; docs/checker.md).
-            let bound = if name == "e" { 0.01 } else { 0.0 };
+            // e is not collision-free yet (0.01-0.03 % in 10,000 episodes; docs/checker.md).
+            let bound = if name == "e" { 0.001 } else { 0.0 };
             assert!(
                 r.collision_rate <= bound,
                 "{name} {}: {:.2} % collisions",
