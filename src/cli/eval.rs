@@ -289,6 +289,9 @@ pub struct TableCmd {
     /// Keep only the records (and episodes) of these belief updaters, comma-separated.
     #[arg(long)]
     pub updater: Option<String>,
+    /// Keep only the records (and episodes) of these policies, comma-separated.
+    #[arg(long)]
+    pub policy: Option<String>,
 }
 impl TableCmd {
     /// Prints the files' records (and the world comparison), writes them as one file.
@@ -306,6 +309,16 @@ impl TableCmd {
             for f in &mut files {
                 f.records
                     .retain(|r| keep.contains(&r.record().updater.as_str()));
+            }
+        }
+        if let Some(spec) = &self.policy {
+            let keep: Vec<&str> = PolicyKind::parse_list(spec)?
+                .into_iter()
+                .map(|k| k.name())
+                .collect();
+            for f in &mut files {
+                f.records
+                    .retain(|r| keep.contains(&r.record().policy.as_str()));
             }
         }
         let sharded = files
