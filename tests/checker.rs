@@ -318,6 +318,24 @@ fn coarse_table() -> (Map, &'static PsTable) {
     (map, t)
 }
 
+/// The paper's table (the project cache, shared with tests/shield.rs and the command line),
+/// built at most once per test binary: the tests that need it wait for the first.
+fn paper_table() -> &'static PsTable {
+    static TABLE: std::sync::OnceLock<PsTable> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        PsTable::load_or_build(
+            &root.join("cache"),
+            &Map::load_default().unwrap(),
+            &Params::default(),
+            &CheckerParams::default(),
+            false,
+        )
+        .unwrap()
+        .0
+    })
+}
+
 fn ego(map: &Map, s: f64, v: f64) -> EgoState {
     let (pos, heading) = map.ego().pose(s);
     EgoState {
@@ -395,16 +413,7 @@ fn p_s_makes_sense_on_clear_cases() {
     // the coarse grid puts 2.4 % risk on entering an empty junction, as zebra pedestrians may
     // step out in front of the ego and its 4 m cells blur where it can stop.
     let map = Map::load_default().unwrap();
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let (paper, _) = PsTable::load_or_build(
-        &root.join("cache"),
-        &map,
-        &Params::default(),
-        &CheckerParams::default(),
-        false,
-    )
-    .unwrap();
-    let t = &paper;
+    let t = paper_table();
     let start = ego(&map, map.ego().stop_line_s - 2.0, 0.0);
     let empty = Scene {
         step: 0,
@@ -625,15 +634,7 @@ fn a_kerb_pedestrian_held_by_a_car_on_its_crossing_does_not_hold_the_ego() {
     // is absent and the pedestrian would step out at once, so without the hold nothing but
     // waiting is safe, and everybody waits.
     let map = Map::load_default().unwrap();
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let (t, _) = PsTable::load_or_build(
-        &root.join("cache"),
-        &map,
-        &Params::default(),
-        &CheckerParams::default(),
-        false,
-    )
-    .unwrap();
+    let t = paper_table();
     let k = map.crossings.iter().position(|c| c.id == "C_c2").unwrap();
     let (pos, heading) = map.crossings[k].path.to_world(1.5, 0.0);
     let kerb_ped = Pedestrian {
