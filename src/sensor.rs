@@ -153,6 +153,11 @@ pub struct Sensor {
     next_phantom: EntityId,
 }
 
+/// How many standard deviations of the position noise a belief that believes its
+/// observations puts either side of a pedestrian (`Belief::ped_margin`), and how far beyond a
+/// crossing the sensor still matches a pedestrian to it.
+pub const PED_MARGIN_SIGMAS: f64 = 2.0;
+
 fn check_sigma(name: &str, (base, per_m): (f64, f64)) -> Result<()> {
     if base.is_finite() && per_m.is_finite() && base >= 0.0 && per_m >= 0.0 {
         Ok(())
@@ -266,7 +271,7 @@ impl Sensor {
             let speed = (p.speed + sv * self.normal()).max(0.0);
             // Within the noise's reach of a crossing, the pedestrian is on it: dropped, it
             // would be no pedestrian at all to the shield.
-            let slack = crate::belief::PED_MARGIN_SIGMAS * sp;
+            let slack = PED_MARGIN_SIGMAS * sp;
             let on = map
                 .match_crossing_within(pos, p.heading, slack)
                 .map(|m| OnCrossing {

@@ -336,10 +336,35 @@ fn safe_rl_acts_only_within_a_safe_and_rl_ignores_the_mask() {
     assert!(beliefs.len() > 200);
     let mut restricted = 0;
     for s in &beliefs {
-        let ps = t.ps_scene(&map, s);
-        let mask = safe_actions(&ps, t.meta.checker.threshold);
+        // The shield's decomposition of a certain belief: the scene's, except that a kerb
+        // pedestrian held by a car on its crossing waits (`Belief::shield_pedestrian`).
+        let ps = t
+            .safety_belief(
+                &map,
+                &safeturn::belief::Belief::new(s.clone()),
+                safeturn::belief::Qmdp::Presence,
+            )
+            .ps;
+        let scene_ps = t.ps_scene(&map, s);
+        assert!(
+            (0..4).all(|k| ps[k] >= scene_ps[k] - 1e-12),
+            "{ps:?} {scene_ps:?}"
+        );
+        let lambda = t.meta.checker.threshold;
         let (a, q, fused_ps, m) = safe.decide(&map, s);
         assert_eq!(fused_ps, ps, "fused P_S is the table's decomposition");
+        let mask = if ps.iter().any(|&p| p > lambda) {
+            safe_actions(&ps, lambda)
+        } else {
+            // Nothing clears λ: one action, a safest one (`Shield::allowed_lex`).
+            let best = ps.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            assert_eq!(m.iter().filter(|&&x| x).count(), 1, "{m:?}");
+            assert!(
+                best - ps[m.iter().position(|&x| x).unwrap()] <= 1e-5,
+                "{ps:?} {m:?}"
+            );
+            m
+        };
         assert_eq!(m, mask);
         assert!(mask[a], "action {a} outside A_safe {mask:?}");
         assert!(mask.iter().zip(&q).all(|(&ok, &qa)| !ok || qa <= q[a]));

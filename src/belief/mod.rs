@@ -460,9 +460,7 @@ pub struct PreviousObservation {
     ped_sigma: (f64, f64),
 }
 
-/// How many standard deviations of the sensor's position noise a belief that believes its
-/// observations puts either side of a pedestrian ([`Belief::ped_margin`]).
-pub const PED_MARGIN_SIGMAS: f64 = 2.0;
+pub use crate::sensor::PED_MARGIN_SIGMAS;
 
 impl Default for PreviousObservation {
     /// Believes observations exactly (a perfect sensor).
