@@ -521,17 +521,35 @@ pub fn kerb_wait(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool
                 if rc.crossing != k {
                     return false;
                 }
-                let (front, rear) = (m.s + o.length / 2.0, m.s - o.length / 2.0);
-                let (near, far) = (rc.s - rc.half_extent, rc.s + rc.half_extent);
-                if front > near + ON_CROSSING_TOLERANCE {
-                    return rear < far;
+                let walk = || *area.get_or_insert_with(|| walking_area(map, params, k));
+                if let Some(on) = on_crossing(o, m, rc, walk) {
+                    return on;
                 }
-                let walk = area.get_or_insert_with(|| walking_area(map, params, k));
-                OrientedBox::new(o.pos, o.heading, o.length, o.width).overlaps(walk)
-                    || (o.speed > 0.0 && (near - front) < ttc * o.speed)
+                let front = m.s + o.length / 2.0;
+                o.speed > 0.0 && (rc.s - rc.half_extent - front) < ttc * o.speed
             })
         })
     })
+}
+
+/// Whether vehicle `o`, on route match `m` that crosses `rc`, is on that crossing for
+/// [`kerb_wait`]: with its front past the near edge, while its rear is short of the far one
+/// (`Some`); short of the near edge, `Some(true)` when its box is over the walking area
+/// (`walk()`, built only then) and `None` otherwise (then it may still hold the pedestrians
+/// as it approaches).
+fn on_crossing(
+    o: &VehicleView,
+    m: &RouteMatch,
+    rc: &crate::map::RouteCrossing,
+    walk: impl FnOnce() -> OrientedBox,
+) -> Option<bool> {
+    let (front, rear) = (m.s + o.length / 2.0, m.s - o.length / 2.0);
+    if front > rc.s - rc.half_extent + ON_CROSSING_TOLERANCE {
+        return Some(rear < rc.s + rc.half_extent);
+    }
+    OrientedBox::new(o.pos, o.heading, o.length, o.width)
+        .overlaps(&walk())
+        .then_some(true)
 }
 
 /// How long (s) crossing `k`'s kerb pedestrians stay held at least by the vehicles of `idx`
@@ -561,17 +579,11 @@ pub fn kerb_hold_time(
                         .crossings
                         .iter()
                         .find(|rc| rc.crossing == k)?;
-                    let (front, rear) = (m.s + o.length / 2.0, m.s - o.length / 2.0);
-                    let (near, far) = (rc.s - rc.half_extent, rc.s + rc.half_extent);
-                    let on = if front > near + ON_CROSSING_TOLERANCE {
-                        rear < far
-                    } else {
-                        OrientedBox::new(o.pos, o.heading, o.length, o.width).overlaps(&walk)
-                    };
-                    if !on {
+                    if on_crossing(o, m, rc, || walk) != Some(true) {
                         return None;
                     }
-                    let d = (far - rear - advance(o)).max(0.0);
+                    let rear = m.s - o.length / 2.0;
+                    let d = (rc.s + rc.half_extent - rear - advance(o)).max(0.0);
                     let v = o.speed.max(0.0);
                     Some(((v * v + 2.0 * a * d).sqrt() - v) / a)
                 })

@@ -212,10 +212,10 @@ impl Belief {
 
     /// How far (m) along its crossing pedestrian `p` may truly be from where the belief puts
     /// it, either way: [`PED_MARGIN_SIGMAS`] σ of the position noise at its range from the
-    /// ego's front, for a pedestrian past its kerb point (one who has decided to cross and walks
-    /// through the ego's path; also once it is observed past the road part, which the noise
-    /// may put it while it still walks in front of the ego). The shield takes the worst P_S over that interval. Zero before
-    /// the kerb, where the interval would straddle the pedestrians' decision point and make
+    /// ego's front, for a pedestrian past its kerb point (one who has decided to cross and
+    /// walks through the ego's path; also once it is observed past the road part, where the
+    /// noise may put it while it still walks in front of the ego). The shield takes the worst
+    /// P_S over that interval. Zero before the kerb, where the interval would straddle the pedestrians' decision point and make
     /// every waiting pedestrian one who walks (measured: docs/checker.md), and for a belief
     /// that carries its uncertainty in its hypotheses (or a perfect sensor).
     pub fn ped_margin(&self, map: &Map, p: &Pedestrian) -> f64 {
@@ -226,7 +226,14 @@ impl Belief {
         if !crate::behavior::past_kerb(map, p) {
             return 0.0;
         }
-        let d = (p.pos - crate::sensor::ego_front(map, &self.scene.ego)).norm();
+        self.noise_margin(map, p.pos)
+    }
+
+    /// [`PED_MARGIN_SIGMAS`] σ of the sensor's position noise at `pos`'s range from the ego's
+    /// front (0 for a belief without noise).
+    fn noise_margin(&self, map: &Map, pos: Vec2) -> f64 {
+        let (base, per_m) = self.ped_sigma;
+        let d = (pos - crate::sensor::ego_front(map, &self.scene.ego)).norm();
         PED_MARGIN_SIGMAS * (base + per_m * d)
     }
 
@@ -248,10 +255,8 @@ impl Belief {
         let Some(on) = p.on.filter(|_| !crate::behavior::past_kerb(map, p)) else {
             return (*p, margin);
         };
-        let (base, per_m) = self.ped_sigma;
-        let front = crate::sensor::ego_front(map, &self.scene.ego);
         let hold = crate::behavior::kerb_hold_time(map, params, idx, on.crossing, |o| {
-            PED_MARGIN_SIGMAS * (base + per_m * (o.pos - front).norm())
+            self.noise_margin(map, o.pos)
         });
         if hold <= 0.0 {
             return (*p, margin);

@@ -183,11 +183,11 @@ mod tests {
         // One action clearly safest: that one.
         let mut one = crate::checker::Safety::default();
         one.fold(&[0.5, 0.6, 0.7, 0.2], &[0.5, 0.6, 0.7, 0.2]);
+        assert_eq!(s.allowed_lex(&one), [false, false, true, false]);
         // Tied at their worst, the nominal values decide.
         let mut racing = crate::checker::Safety::default();
         racing.fold(&[0.0; 4], &[0.2, 0.4, 0.6, 0.8]);
         assert_eq!(s.allowed_lex(&racing), [false, false, false, true]);
-        assert_eq!(s.allowed_lex(&one), [false, false, true, false]);
         let mut s = Shield::new(ShieldKind::Threshold, 0.99);
         let clear = crate::checker::Safety {
             ps: [1.0, 1.0, 0.995, 0.995],

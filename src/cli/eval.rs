@@ -301,25 +301,31 @@ impl TableCmd {
             .iter()
             .map(|f| shard::read_file(f))
             .collect::<Result<Vec<_>>>()?;
-        if let Some(spec) = &self.updater {
-            let keep: Vec<&str> = UpdaterKind::parse_list(spec)?
-                .into_iter()
-                .map(|k| k.name())
-                .collect();
-            for f in &mut files {
-                f.records
-                    .retain(|r| keep.contains(&r.record().updater.as_str()));
-            }
-        }
-        if let Some(spec) = &self.policy {
-            let keep: Vec<&str> = PolicyKind::parse_list(spec)?
-                .into_iter()
-                .map(|k| k.name())
-                .collect();
-            for f in &mut files {
-                f.records
-                    .retain(|r| keep.contains(&r.record().policy.as_str()));
-            }
+        let updaters: Option<Vec<&str>> = match &self.updater {
+            Some(spec) => Some(
+                UpdaterKind::parse_list(spec)?
+                    .into_iter()
+                    .map(|k| k.name())
+                    .collect(),
+            ),
+            None => None,
+        };
+        let policies: Option<Vec<&str>> = match &self.policy {
+            Some(spec) => Some(
+                PolicyKind::parse_list(spec)?
+                    .into_iter()
+                    .map(|k| k.name())
+                    .collect(),
+            ),
+            None => None,
+        };
+        let keeps =
+            |keep: &Option<Vec<&str>>, name: &str| keep.as_ref().is_none_or(|k| k.contains(&name));
+        for f in &mut files {
+            f.records.retain(|r| {
+                let r = r.record();
+                keeps(&updaters, &r.updater) && keeps(&policies, &r.policy)
+            });
         }
         let sharded = files
             .iter()
