@@ -194,7 +194,7 @@ fn main() -> safeturn::Result<()> {
                 };
                 let (outcome, _) = run_episode(&mut w, ctl, &params, s, |v| {
                     let b = v.belief;
-                    recall.update(b);
+                    recall.update(&map, &params, b);
                     let aug = recall.augment(&map, params.dt, b);
                     let ps_policy = table.ps_belief(&map, aug.as_ref().unwrap_or(b), qmdp);
                     log.push(Step {

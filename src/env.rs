@@ -416,7 +416,7 @@ impl<W: World> IntersectionEnv<W> {
     fn perceive(&mut self) {
         eval::perceive(&self.world, &mut self.sensor, self.updater.as_mut());
         let belief = self.updater.belief();
-        self.recall.update(belief);
+        self.recall.update(&self.map, &self.params, belief);
         self.reference_action = self
             .reference
             .as_mut()

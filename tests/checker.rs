@@ -581,8 +581,8 @@ fn the_noise_interval_of_a_pedestrian_on_the_road_is_its_exact_worst_case() {
         let s = c.road_start + (c.road_end - c.road_start) * f64::from(i) / 20.0;
         let p = ped_at(s);
         let point = t.ps_pair(&map, &scene, None, Some(&p));
-        assert_eq!(t.ps_pair_within(&map, &scene, None, Some(&p), 0.0), point);
-        let within = t.ps_pair_within(&map, &scene, None, Some(&p), 1.0);
+        assert_eq!(t.ps_pair_within(&map, &scene, None, Some(&p), &[]), point);
+        let within = t.ps_pair_within(&map, &scene, None, Some(&p), &[(s - 1.0, s + 1.0)]);
         // Brute force over the interval: the value is linear between grid nodes.
         let mut brute = [1.0f64; 4];
         for j in 0..=400 {
@@ -605,8 +605,10 @@ fn the_noise_interval_of_a_pedestrian_on_the_road_is_its_exact_worst_case() {
     }
     assert!(tightened, "the interval changes some value on the road");
 
-    // The previous-observation belief gives a pedestrian on the road ±2 σ of the sensor's
-    // position noise, one before the kerb none, and none with a perfect sensor.
+    // The previous-observation belief gives every pedestrian ±2 σ of the sensor's position
+    // noise (none with a perfect sensor). The shield evaluates one on the road over that
+    // interval, one before the kerb up to the kerb point only: past it, it would be one who
+    // has decided to walk.
     let kerb = c.road_start - map.vtypes.ped.length / 2.0;
     let on_road = ped_at(c.road_start + 1.0);
     let at_kerb = ped_at(kerb - 0.3);
@@ -616,14 +618,97 @@ fn the_noise_interval_of_a_pedestrian_on_the_road_is_its_exact_worst_case() {
             ..scene.clone()
         },
     };
-    let margins = |sensor: SensorSpec| {
+    let params = Params::default();
+    let idx = safeturn::behavior::SceneIndex::new(&map, &scene);
+    let spans = |sensor: SensorSpec| {
         let mut u = PreviousObservation::new(&sensor);
         u.update(&map, &observation);
         let b: &Belief = u.belief();
-        (b.ped_margin(&map, &on_road), b.ped_margin(&map, &at_kerb))
+        assert_eq!(b.ped_margin(&map, &on_road), b.ped_margin(&map, &at_kerb));
+        (
+            b.shield_pedestrian(&map, &params, &idx, &on_road).1,
+            b.shield_pedestrian(&map, &params, &idx, &at_kerb).1,
+        )
     };
-    assert_eq!(margins(SensorSpec::EVALUATION), (1.0, 0.0));
-    assert_eq!(margins(SensorSpec::PERFECT), (0.0, 0.0));
+    let close = |a: &[(f64, f64)], b: &[(f64, f64)]| {
+        a.len() == b.len()
+            && a.iter()
+                .zip(b)
+                .all(|(x, y)| (x.0 - y.0).abs() < 1e-9 && (x.1 - y.1).abs() < 1e-9)
+    };
+    let (road, waiting) = spans(SensorSpec::EVALUATION);
+    let (s_road, s_kerb) = (c.road_start + 1.0, kerb - 0.3);
+    assert!(close(&road, &[(s_road - 1.0, s_road + 1.0)]), "{road:?}");
+    assert!(close(&waiting, &[(s_kerb - 1.0, kerb)]), "{waiting:?}");
+    let (road, waiting) = spans(SensorSpec::PERFECT);
+    assert!(close(&road, &[(s_road, s_road)]), "{road:?}");
+    assert!(close(&waiting, &[(s_kerb, s_kerb)]), "{waiting:?}");
+}
+
+#[test]
+fn a_pedestrian_cannot_have_stepped_out_while_its_crossing_was_held() {
+    // A pedestrian observed just past its kerb point whose crossing the ego has held for 2 s:
+    // had it stepped out, it would have done so more than 2 s ago and walked on at least
+    // `PAST_KERB_MIN_SPEED` since. So within that distance past the kerb it is not, and the
+    // shield's interval has a gap there; without the hold it is the whole noise interval.
+    use safeturn::belief::{BeliefUpdater, PAST_KERB_MIN_SPEED, PreviousObservation};
+    use safeturn::scenario::SensorSpec;
+    use safeturn::sensor::Observation;
+    let map = Map::load_default().unwrap();
+    let params = Params::default();
+    let k = map.crossings.iter().position(|c| c.id == "C_c1").unwrap();
+    let kerb = safeturn::behavior::kerb_s(&map, k, 1.0);
+    let s = kerb + 0.3;
+    let (pos, heading) = map.crossings[k].path.to_world(s, 0.0);
+    let ped = Pedestrian {
+        id: 3,
+        pos,
+        heading,
+        speed: 0.0,
+        on: Some(OnCrossing {
+            crossing: k,
+            s,
+            t: 0.0,
+            dir: 1.0,
+        }),
+    };
+    let scene = Scene {
+        step: 0,
+        ego: ego(&map, map.ego().stop_line_s - 2.0, 0.0),
+        cars: vec![],
+        pedestrians: vec![ped],
+        obstacles: vec![],
+    };
+    let mut u = PreviousObservation::new(&SensorSpec::EVALUATION);
+    u.update(
+        &map,
+        &Observation {
+            scene: scene.clone(),
+        },
+    );
+    let idx = safeturn::behavior::SceneIndex::new(&map, &scene);
+    let b = u.belief().clone();
+    let m = b.ped_margin(&map, &ped);
+    assert!(m > 0.5, "{m}");
+    let free = b.shield_pedestrian(&map, &params, &idx, &ped).1;
+    assert_eq!(free.len(), 1);
+    assert!((free[0].0 - (s - m)).abs() < 1e-9 && (free[0].1 - (s + m)).abs() < 1e-9);
+    let mut holds = vec![0.0; map.crossings.len()];
+    holds[k] = 2.0;
+    let held = b.with_kerb_holds(holds);
+    let (shown, spans) = held.shield_pedestrian(&map, &params, &idx, &ped);
+    let gap_end = kerb + PAST_KERB_MIN_SPEED * 2.0;
+    assert!(
+        s + m < gap_end,
+        "the test wants the interval's end inside the gap"
+    );
+    // Only the part before the kerb is left: where it waits.
+    assert_eq!(spans.len(), 1, "{spans:?}");
+    assert!((spans[0].0 - (s - m)).abs() < 1e-9 && (spans[0].1 - kerb).abs() < 1e-9);
+    assert!(
+        (shown.on.unwrap().s - kerb).abs() < 1e-9,
+        "shown at the kerb"
+    );
 }
 
 #[test]

@@ -178,3 +178,35 @@ fn route_matching_is_conservative_about_the_unknown_route() {
     m.match_car_routes(v2(20.0, 1.5), 0.0, &mut out);
     assert!(out.is_empty());
 }
+
+#[test]
+fn at_a_corner_a_pedestrian_belongs_to_the_crossing_it_walks_along() {
+    // Where the south crossing (C_c1, west-east) ends, the east one (C_c0, south-north)
+    // begins: a position in between is nearer one centre line or the other by noise alone.
+    // The heading decides: a pedestrian walking west there is on C_c1, one walking north on
+    // C_c0, whichever centre line is nearer.
+    let m = map();
+    let id = |k: usize| m.crossings[k].id.as_str();
+    let c1 = m.crossings.iter().position(|c| c.id == "C_c1").unwrap();
+    let c0 = m.crossings.iter().position(|c| c.id == "C_c0").unwrap();
+    let end_c1 = m.crossings[c1]
+        .path
+        .to_world(m.crossings[c1].path.length(), 0.0)
+        .0;
+    let start_c0 = m.crossings[c0].path.to_world(0.0, 0.0).0;
+    let between = (end_c1 + start_c0) / 2.0;
+    for nudge in [v2(0.1, 0.0), v2(0.0, 0.1), v2(-0.1, 0.0), v2(0.0, -0.1)] {
+        let pos = between + nudge;
+        let west = m.match_crossing(pos, std::f64::consts::PI).unwrap();
+        assert_eq!(id(west.crossing), "C_c1", "walking west at {pos:?}");
+        assert_eq!(west.dir, -1.0);
+        let north = m.match_crossing(pos, std::f64::consts::FRAC_PI_2).unwrap();
+        assert_eq!(id(north.crossing), "C_c0", "walking north at {pos:?}");
+        assert_eq!(north.dir, 1.0);
+    }
+    // Diagonal, neither is walked along: the nearer centre line.
+    let diag = m
+        .match_crossing(end_c1 + v2(0.0, -0.2), std::f64::consts::FRAC_PI_4)
+        .unwrap();
+    assert_eq!(id(diag.crossing), "C_c1");
+}

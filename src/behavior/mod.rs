@@ -513,21 +513,39 @@ const ON_CROSSING_TOLERANCE: f64 = 0.1;
 /// walkers before its front does), or moves towards it and would reach its near edge within
 /// `ttc_wait` at its current speed. The ego counts as any vehicle.
 pub fn kerb_wait(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool {
-    let ttc = params.pedestrian.ttc_wait;
     let mut area = None;
-    idx.vehicles.iter().any(|o| {
-        o.routes.iter().any(|m| {
-            map.routes[m.route].crossings.iter().any(|rc| {
-                if rc.crossing != k {
-                    return false;
-                }
-                let walk = || *area.get_or_insert_with(|| walking_area(map, params, k));
-                if let Some(on) = on_crossing(o, m, rc, walk) {
-                    return on;
-                }
-                let front = m.s + o.length / 2.0;
-                o.speed > 0.0 && (rc.s - rc.half_extent - front) < ttc * o.speed
-            })
+    idx.vehicles
+        .iter()
+        .any(|o| holds_kerb(map, params, o, k, &mut area))
+}
+
+/// Whether the ego alone holds crossing `k`'s kerb pedestrians ([`kerb_wait`]): while it does,
+/// none of them steps onto the road, whatever the other road users do.
+pub fn ego_holds_kerb(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool {
+    holds_kerb(map, params, idx.vehicle(Agent::Ego), k, &mut None)
+}
+
+/// Whether vehicle `o` holds crossing `k`'s kerb pedestrians for [`kerb_wait`]; `area` caches
+/// the crossing's walking area, built only when needed.
+fn holds_kerb(
+    map: &Map,
+    params: &Params,
+    o: &VehicleView,
+    k: usize,
+    area: &mut Option<OrientedBox>,
+) -> bool {
+    let ttc = params.pedestrian.ttc_wait;
+    o.routes.iter().any(|m| {
+        map.routes[m.route].crossings.iter().any(|rc| {
+            if rc.crossing != k {
+                return false;
+            }
+            let walk = || *area.get_or_insert_with(|| walking_area(map, params, k));
+            if let Some(on) = on_crossing(o, m, rc, walk) {
+                return on;
+            }
+            let front = m.s + o.length / 2.0;
+            o.speed > 0.0 && (rc.s - rc.half_extent - front) < ttc * o.speed
         })
     })
 }
@@ -636,6 +654,18 @@ pub fn kerb_hold_speed(
 /// Walking progress at which a pedestrian's box reaches the road: where it waits at the kerb.
 fn kerb_progress(map: &Map, c: &crate::map::Crossing, dir: f64) -> f64 {
     crossing_entry(c, dir) - map.vtypes.ped.length / 2.0
+}
+
+/// Arc length along crossing `k`'s path of the kerb point of its pedestrians walking in
+/// direction `dir` (the sign of their progress along the path): where they wait.
+pub fn kerb_s(map: &Map, k: usize, dir: f64) -> f64 {
+    let c = &map.crossings[k];
+    let kerb = kerb_progress(map, c, dir);
+    if dir >= 0.0 {
+        kerb
+    } else {
+        c.path.length() - kerb
+    }
 }
 
 /// Whether pedestrian `p` has stepped past its kerb point: it has decided to cross and walks

@@ -72,6 +72,8 @@ pub struct Belief {
     pedestrians: Vec<Track<Pedestrian>>,
     threshold: f64,
     ped_sigma: (f64, f64),
+    /// Per crossing, how long (s) its kerb pedestrians have been held (empty: unknown).
+    kerb_holds: Vec<f64>,
 }
 
 fn mean_heading(hs: impl Iterator<Item = f64>) -> f64 {
@@ -145,6 +147,7 @@ impl Belief {
             pedestrians,
             threshold: PRESENCE_THRESHOLD,
             ped_sigma: (0.0, 0.0),
+            kerb_holds: Vec::new(),
         }
     }
 
@@ -180,6 +183,7 @@ impl Belief {
             pedestrians,
             threshold,
             ped_sigma: (0.0, 0.0),
+            kerb_holds: Vec::new(),
         }
     }
 
@@ -210,22 +214,18 @@ impl Belief {
         self.ped_sigma
     }
 
-    /// How far (m) along its crossing pedestrian `p` may truly be from where the belief puts
-    /// it, either way: [`PED_MARGIN_SIGMAS`] σ of the position noise at its range from the
-    /// ego's front, for a pedestrian past its kerb point (one who has decided to cross and
-    /// walks through the ego's path; also once it is observed past the road part, where the
-    /// noise may put it while it still walks in front of the ego). The shield takes the worst
-    /// P_S over that interval. Zero before the kerb, where the interval would straddle the pedestrians' decision point and make
-    /// every waiting pedestrian one who walks (measured: docs/checker.md), and for a belief
-    /// that carries its uncertainty in its hypotheses (or a perfect sensor).
+    /// The belief knowing, per crossing, how long (s) the ego has held that crossing's kerb
+    /// pedestrians ([`crate::behavior::kerb_holds_kerb`]); see [`Belief::shield_pedestrian`].
+    pub fn with_kerb_holds(mut self, holds: Vec<f64>) -> Self {
+        self.kerb_holds = holds;
+        self
+    }
+
+    /// [`PED_MARGIN_SIGMAS`] σ of the sensor's position noise at pedestrian `p`'s range from
+    /// the ego's front: how far along its crossing it may truly be from where the belief puts
+    /// it, either way (0 for a belief that carries its uncertainty in its hypotheses, or a
+    /// perfect sensor).
     pub fn ped_margin(&self, map: &Map, p: &Pedestrian) -> f64 {
-        let (base, per_m) = self.ped_sigma;
-        if base == 0.0 && per_m == 0.0 {
-            return 0.0;
-        }
-        if !crate::behavior::past_kerb(map, p) {
-            return 0.0;
-        }
         self.noise_margin(map, p.pos)
     }
 
@@ -233,40 +233,114 @@ impl Belief {
     /// front (0 for a belief without noise).
     fn noise_margin(&self, map: &Map, pos: Vec2) -> f64 {
         let (base, per_m) = self.ped_sigma;
+        if base == 0.0 && per_m == 0.0 {
+            return 0.0;
+        }
         let d = (pos - crate::sensor::ego_front(map, &self.scene.ego)).norm();
         PED_MARGIN_SIGMAS * (base + per_m * d)
     }
 
-    /// Pedestrian `p` as the shield evaluates it, with its noise margin
-    /// ([`Belief::ped_margin`]). A pedestrian before its kerb that the cars on its crossing
-    /// hold there ([`crate::behavior::kerb_hold_time`], on `idx`, the index of the most likely
-    /// scene, the cars' positions advanced by the margin of their own noise) is put back along
-    /// its crossing by the distance it walks in that time: it reaches the kerb no sooner. In
-    /// the decomposed pair the car that holds it is absent, and the pedestrian would step onto
-    /// the road at once.
+    /// Pedestrian `p` as the shield evaluates it: its nominal position, and the arcs of its
+    /// crossing (lo, hi, in path arc length) where it may truly be, over which the shield
+    /// takes the worst P_S. Those are its noise interval ([`Belief::ped_margin`]) less what
+    /// the model rules out:
+    /// - a pedestrian who has not stepped past its kerb point has decided nothing yet: the
+    ///   interval stops at the kerb point (beyond it the pedestrian would be one who walks);
+    /// - one who has stepped past it did so while no vehicle held the crossing, so not within
+    ///   the time the crossing has been held ([`Belief::with_kerb_holds`]); walking at least
+    ///   [`PAST_KERB_MIN_SPEED`] since, it is not within that distance past the kerb point;
+    /// - one whom the cars on its crossing hold at the kerb
+    ///   ([`crate::behavior::kerb_hold_time`], on `idx`, the index of the most likely scene,
+    ///   the cars advanced by the margin of their own noise) is put back along its crossing by
+    ///   the distance it walks in that time: it reaches the kerb no sooner. In the decomposed
+    ///   pair the car that holds it is absent, and the pedestrian would step onto the road at
+    ///   once.
+    ///
+    /// Where the noise interval lies wholly in a ruled-out stretch, the stretch's ends within
+    /// two margins (4 σ) of the observation stand in (the nearer one when neither is).
+    /// Without noise (a perfect sensor, or a belief that carries its uncertainty in its
+    /// hypotheses) only the held pedestrian's shift applies.
     pub fn shield_pedestrian(
         &self,
         map: &Map,
         params: &crate::params::Params,
         idx: &crate::behavior::SceneIndex,
         p: &Pedestrian,
-    ) -> (Pedestrian, f64) {
-        let margin = self.ped_margin(map, p);
-        let Some(on) = p.on.filter(|_| !crate::behavior::past_kerb(map, p)) else {
-            return (*p, margin);
+    ) -> (Pedestrian, Vec<(f64, f64)>) {
+        let Some(on) = p.on else {
+            return (*p, Vec::new());
         };
-        let hold = crate::behavior::kerb_hold_time(map, params, idx, on.crossing, |o| {
-            self.noise_margin(map, o.pos)
-        });
-        if hold <= 0.0 {
-            return (*p, margin);
-        }
+        let margin = self.ped_margin(map, p);
         let len = map.crossings[on.crossing].path.length();
-        let mut held = *p;
-        if let Some(h) = held.on.as_mut() {
-            h.s = (on.s - on.dir.signum() * params.pedestrian.v_walk * hold).clamp(0.0, len);
+        let dir = on.dir.signum();
+        // Walking progress: distance from the crossing's start end in the walking direction.
+        let prog = |s: f64| if dir >= 0.0 { s } else { len - s };
+        let kerb = prog(crate::behavior::kerb_s(map, on.crossing, on.dir));
+        let at = prog(on.s);
+        let mut spans: Vec<(f64, f64)> = Vec::with_capacity(2);
+        let mut nominal = at;
+        if at <= kerb + 1e-9 {
+            let hold = crate::behavior::kerb_hold_time(map, params, idx, on.crossing, |o| {
+                self.noise_margin(map, o.pos)
+            });
+            let back = params.pedestrian.v_walk * hold.max(0.0);
+            nominal = (at - back).max(0.0);
+            spans.push((
+                (at - margin).max(0.0) - back,
+                (at + margin).min(kerb) - back,
+            ));
+        } else if margin == 0.0 {
+            spans.push((at, at)); // exact: nothing to rule out
+        } else {
+            let held = self.kerb_holds.get(on.crossing).copied().unwrap_or(0.0);
+            let gap = (kerb, kerb + PAST_KERB_MIN_SPEED * held);
+            let (lo, hi) = (at - margin, at + margin);
+            if gap.1 <= gap.0 {
+                spans.push((lo, hi));
+            } else {
+                if lo <= gap.0 {
+                    spans.push((lo, gap.0));
+                }
+                if hi >= gap.1 {
+                    spans.push((lo.max(gap.1), hi));
+                }
+            }
+            if spans.is_empty() {
+                let near: Vec<f64> = [gap.0, gap.1]
+                    .into_iter()
+                    .filter(|x| (x - at).abs() <= 2.0 * margin)
+                    .collect();
+                let ends = if near.is_empty() {
+                    vec![if at - gap.0 <= gap.1 - at {
+                        gap.0
+                    } else {
+                        gap.1
+                    }]
+                } else {
+                    near
+                };
+                spans.extend(ends.into_iter().map(|x| (x, x)));
+            }
+            if at < gap.1 {
+                nominal = gap.0;
+            }
         }
-        (held, margin)
+        let to_s = |x: f64| {
+            let x = x.clamp(0.0, len);
+            if dir >= 0.0 { x } else { len - x }
+        };
+        let spans = spans
+            .into_iter()
+            .map(|(a, b)| {
+                let (a, b) = (to_s(a), to_s(b.max(a)));
+                (a.min(b), a.max(b))
+            })
+            .collect();
+        let mut shown = *p;
+        if let Some(h) = shown.on.as_mut() {
+            h.s = to_s(nominal);
+        }
+        (shown, spans)
     }
 
     /// The most likely scene: what a scene-based policy acts on.
@@ -363,6 +437,11 @@ impl Belief {
         }
     }
 }
+
+/// The slowest a pedestrian past its kerb point is taken to walk (m/s) when its position is
+/// bounded from the time its crossing has been held ([`Belief::shield_pedestrian`]): both
+/// worlds walk at exactly 1 m/s on the road (SUMO with dawdling 0), less 10 %.
+pub const PAST_KERB_MIN_SPEED: f64 = 0.9;
 
 /// A track as QMDP averages it: the probability that it is present and the hypotheses to
 /// average over (never empty).

@@ -158,20 +158,20 @@ impl PsTable {
         car: Option<&Car>,
         ped: Option<&Pedestrian>,
     ) -> [f64; 4] {
-        self.ps_pair_within(map, scene, car, ped, 0.0)
+        self.ps_pair_within(map, scene, car, ped, &[])
     }
 
-    /// [`PsTable::ps_pair`] at its worst over the pedestrian anywhere within `ped_margin`
-    /// metres of its position along its crossing (the interval's ends and the grid nodes
-    /// inside it: the interpolated value is linear between nodes, so this is the exact
-    /// minimum over the interval).
+    /// [`PsTable::ps_pair`] at its worst over the pedestrian anywhere on the arcs `ped_spans`
+    /// of its crossing ((lo, hi) in path arc length; none: at its position). Each arc's ends
+    /// and the grid nodes inside it: the interpolated value is linear between nodes, so this
+    /// is the exact minimum over the arcs.
     pub fn ps_pair_within(
         &self,
         map: &Map,
         scene: &Scene,
         car: Option<&Car>,
         ped: Option<&Pedestrian>,
-        ped_margin: f64,
+        ped_spans: &[(f64, f64)],
     ) -> [f64; 4] {
         let g = &self.grid;
         let mut ego_w = Vec::with_capacity(4);
@@ -181,17 +181,17 @@ impl PsTable {
             Some(on) => {
                 let dir = if on.dir >= 0.0 { 0 } else { 1 };
                 let mut at = Vec::with_capacity(4);
-                if ped_margin > 0.0 {
-                    let (lo, hi) = (on.s - ped_margin, on.s + ped_margin);
+                if ped_spans.is_empty() {
+                    at.push(on.s);
+                }
+                let axis = &g.ped_s[2 * on.crossing + dir];
+                for &(lo, hi) in ped_spans {
                     at.extend([lo, hi]);
-                    let axis = &g.ped_s[2 * on.crossing + dir];
                     at.extend(
                         (0..axis.n)
                             .map(|i| axis.value(i))
                             .filter(|&x| x > lo && x < hi),
                     );
-                } else {
-                    at.push(on.s);
                 }
                 for s in at {
                     let mut w = Vec::with_capacity(2);
@@ -309,9 +309,9 @@ impl PsTable {
         out
     }
 
-    /// P_S of one pair of a belief as the shield evaluates it, at its worst over the
-    /// pedestrian's noise margin and at its nominal position (no margin): the pedestrian as
-    /// [`crate::belief::Belief::shield_pedestrian`] puts it.
+    /// P_S of one pair of a belief as the shield evaluates it, at its worst over where the
+    /// pedestrian may be and at its nominal position: both as
+    /// [`crate::belief::Belief::shield_pedestrian`] puts them.
     pub fn ps_pair_belief(
         &self,
         map: &Map,
@@ -323,17 +323,20 @@ impl PsTable {
         let scene = belief.most_likely();
         match ped {
             Some(p) => {
-                let (p, margin) = belief.shield_pedestrian(map, &self.meta.params, idx, p);
-                let nominal = self.ps_pair_within(map, scene, car, Some(&p), 0.0);
-                if margin > 0.0 {
-                    let worst = self.ps_pair_within(map, scene, car, Some(&p), margin);
-                    (worst, nominal)
-                } else {
-                    (nominal, nominal)
+                let (p, spans) = belief.shield_pedestrian(map, &self.meta.params, idx, p);
+                let nominal = self.ps_pair_within(map, scene, car, Some(&p), &[]);
+                let at = p.on.map(|on| on.s);
+                if spans
+                    .iter()
+                    .all(|&(lo, hi)| Some(lo) == at && Some(hi) == at)
+                {
+                    return (nominal, nominal);
                 }
+                let worst = self.ps_pair_within(map, scene, car, Some(&p), &spans);
+                (worst, nominal)
             }
             None => {
-                let ps = self.ps_pair_within(map, scene, car, None, 0.0);
+                let ps = self.ps_pair_within(map, scene, car, None, &[]);
                 (ps, ps)
             }
         }

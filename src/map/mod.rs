@@ -926,7 +926,10 @@ impl Map {
         }
     }
 
-    /// The crossing a pedestrian pose belongs to, if any (nearest centre line first).
+    /// The crossing a pedestrian pose belongs to, if any: of those within reach, the ones
+    /// the pedestrian walks along (its heading within 45° of the path, either way) first,
+    /// then the nearest centre line. Where two crossings meet at a corner, a position alone
+    /// does not tell them apart.
     pub fn match_crossing(&self, pos: Vec2, heading: f64) -> Option<CrossingMatch> {
         self.match_crossing_within(pos, heading, 0.0)
     }
@@ -939,25 +942,29 @@ impl Map {
         heading: f64,
         slack: f64,
     ) -> Option<CrossingMatch> {
-        let mut best: Option<CrossingMatch> = None;
+        let mut best: Option<(bool, CrossingMatch)> = None;
         let reach = 1.0 + slack.max(0.0);
         for (k, c) in self.crossings.iter().enumerate() {
             let f = c.path.project(pos);
             if f.s < -reach || f.s > c.path.length() + reach || f.t.abs() > c.width / 2.0 + reach {
                 continue;
             }
-            if best.is_none_or(|b| f.t.abs() < b.t.abs()) {
-                let along = crate::geometry::unit(c.path.heading_at(f.s))
-                    .dot(&crate::geometry::unit(heading));
-                best = Some(CrossingMatch {
+            let along =
+                crate::geometry::unit(c.path.heading_at(f.s)).dot(&crate::geometry::unit(heading));
+            let aligned = along.abs() >= std::f64::consts::FRAC_1_SQRT_2;
+            let better =
+                best.is_none_or(|(b_aligned, b)| (aligned, -f.t.abs()) > (b_aligned, -b.t.abs()));
+            if better {
+                let m = CrossingMatch {
                     crossing: k,
                     s: f.s,
                     t: f.t,
                     dir: if along >= 0.0 { 1.0 } else { -1.0 },
-                });
+                };
+                best = Some((aligned, m));
             }
         }
-        best
+        best.map(|(_, m)| m)
     }
 }
 

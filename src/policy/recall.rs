@@ -13,6 +13,7 @@
 
 use crate::belief::{Belief, Track};
 use crate::map::Map;
+use crate::params::Params;
 use crate::scene::{Car, OnCrossing, Pedestrian};
 
 #[derive(Debug, Clone, Default)]
@@ -23,6 +24,9 @@ pub struct Recall {
     pedestrians: Vec<(Pedestrian, u32)>,
     /// Observations recorded since the last reset.
     observed: u32,
+    /// Per crossing, the consecutive steps up to the last observation in which its kerb
+    /// pedestrians were held.
+    kerb_holds: Vec<u32>,
 }
 
 impl Recall {
@@ -37,6 +41,7 @@ impl Recall {
         self.cars.clear();
         self.pedestrians.clear();
         self.observed = 0;
+        self.kerb_holds.clear();
     }
 
     /// Whether the episode's first model step (`horizon` steps) has been observed: from then
@@ -53,7 +58,7 @@ impl Recall {
     }
 
     /// Records this step's belief (every step).
-    pub fn update(&mut self, belief: &Belief) {
+    pub fn update(&mut self, map: &Map, params: &Params, belief: &Belief) {
         self.observed = self.observed.saturating_add(1);
         for e in self.cars.iter_mut() {
             e.1 += 1;
@@ -82,18 +87,49 @@ impl Recall {
                 .filter(|p| seen(p.id))
                 .map(|&p| (p, 0)),
         );
+        // Who holds each crossing's kerb pedestrians: the ego and the cars of this step's
+        // scene, with those recalled.
+        let mut scene = belief.most_likely().clone();
+        scene.cars.extend(self.recalled_cars(map, params.dt));
+        let idx = crate::behavior::SceneIndex::new(map, &scene);
+        self.kerb_holds.resize(map.crossings.len(), 0);
+        for (k, n) in self.kerb_holds.iter_mut().enumerate() {
+            *n = if crate::behavior::ego_holds_kerb(map, params, &idx, k) {
+                n.saturating_add(1)
+            } else {
+                0
+            };
+        }
     }
 
-    /// The belief last passed to [`Recall::update`] with the recalled road users added as
-    /// certain tracks, or `None` when nothing is recalled (only needed when deciding).
-    pub fn augment(&self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
-        // Entries of age 0 are this step's detections, which the belief holds itself.
-        let recalled_cars: Vec<Car> = self
-            .cars
+    /// How long (s) each crossing's kerb pedestrians have surely been held
+    /// ([`crate::behavior::kerb_wait`] in every observed scene, with the recalled cars): the
+    /// consecutive steps, less [`HOLD_LATENCY_STEPS`] (a world may apply the hold a step
+    /// late), times `dt`.
+    pub fn kerb_hold_times(&self, dt: f64) -> Vec<f64> {
+        self.kerb_holds
+            .iter()
+            .map(|&n| f64::from(n.saturating_sub(HOLD_LATENCY_STEPS)) * dt)
+            .collect()
+    }
+
+    /// The cars recalled at the last [`Recall::update`], advanced to its step. Entries of age
+    /// 0 are that step's detections, which the belief holds itself.
+    fn recalled_cars(&self, map: &Map, dt: f64) -> Vec<Car> {
+        self.cars
             .iter()
             .filter(|e| e.1 > 0)
             .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
-            .collect();
+            .collect()
+    }
+
+    /// The belief last passed to [`Recall::update`] with the recalled road users added as
+    /// certain tracks and the ego's holds ([`Recall::ego_hold_times`]), or `None` when there is
+    /// neither (only needed when deciding).
+    pub fn augment(&self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
+        let holds = self.kerb_hold_times(dt);
+        let held = holds.iter().any(|&t| t > 0.0);
+        let recalled_cars = self.recalled_cars(map, dt);
         let recalled_peds: Vec<Pedestrian> = self
             .pedestrians
             .iter()
@@ -101,7 +137,7 @@ impl Recall {
             .map(|&(p, age)| advance_pedestrian(map, p, dt * f64::from(age)))
             .collect();
         if recalled_cars.is_empty() && recalled_peds.is_empty() {
-            return None;
+            return held.then(|| belief.clone().with_kerb_holds(holds));
         }
         let scene = belief.most_likely();
         fn certain<T>(id: crate::scene::EntityId, x: T) -> Track<T> {
@@ -126,10 +162,15 @@ impl Recall {
                 peds,
                 belief.threshold(),
             )
-            .with_ped_noise(belief.ped_noise()),
+            .with_ped_noise(belief.ped_noise())
+            .with_kerb_holds(holds),
         )
     }
 }
+
+/// Steps by which a world may apply the ego's hold on the kerb pedestrians late (the SUMO
+/// world caps their speed from the client before each step): not counted as held.
+pub const HOLD_LATENCY_STEPS: u32 = 2;
 
 /// A car `t` seconds on at constant speed: along its route when known, else straight ahead.
 fn advance_car(map: &Map, c: Car, t: f64) -> Option<Car> {
@@ -174,5 +215,55 @@ fn advance_pedestrian(map: &Map, p: Pedestrian, t: f64) -> Pedestrian {
             pos: p.pos + crate::geometry::unit(p.heading) * d,
             ..p
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{EgoState, Scene};
+
+    fn belief_with_ego(map: &Map, s: f64, speed: f64) -> Belief {
+        let (pos, heading) = map.ego().pose(s);
+        Belief::new(Scene {
+            step: 0,
+            ego: EgoState {
+                s,
+                speed,
+                pos,
+                heading,
+            },
+            cars: vec![],
+            pedestrians: vec![],
+            obstacles: vec![],
+        })
+    }
+
+    #[test]
+    fn the_ego_s_holds_on_a_crossing_are_counted_and_reach_the_belief() {
+        let map = Map::load_default().unwrap();
+        let params = Params::default();
+        let c1 = map.crossings.iter().position(|c| c.id == "C_c1").unwrap();
+        let mut r = Recall::new(5);
+        // Standing short of the line the ego holds nobody: nothing to add to the belief.
+        let standing = belief_with_ego(&map, map.ego().stop_line_s - 3.0, 0.0);
+        r.update(&map, &params, &standing);
+        assert!(r.kerb_hold_times(params.dt).iter().all(|&t| t == 0.0));
+        assert!(r.augment(&map, params.dt, &standing).is_none());
+        // Rolling towards the south crossing it holds that crossing's kerb pedestrians; the
+        // first HOLD_LATENCY_STEPS steps do not count.
+        let rolling = belief_with_ego(&map, map.ego().stop_line_s - 1.0, 2.0);
+        for n in 1..=6u32 {
+            r.update(&map, &params, &rolling);
+            let t = r.kerb_hold_times(params.dt)[c1];
+            let want = f64::from(n.saturating_sub(HOLD_LATENCY_STEPS)) * params.dt;
+            assert!((t - want).abs() < 1e-12, "step {n}: {t} against {want}");
+        }
+        assert!(r.augment(&map, params.dt, &rolling).is_some());
+        // One step without the hold starts the count afresh.
+        r.update(&map, &params, &standing);
+        assert_eq!(r.kerb_hold_times(params.dt)[c1], 0.0);
+        r.reset();
+        assert!(r.kerb_hold_times(params.dt).is_empty());
     }
 }

@@ -219,7 +219,7 @@ impl Policy for DecomposedQ {
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
         if let Some(r) = &mut self.recall {
-            r.update(belief);
+            r.update(map, params, belief);
             if let Some(a) = r.warm_up_action(params, belief) {
                 return a;
             }

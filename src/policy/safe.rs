@@ -79,7 +79,7 @@ impl Policy for SafeRuleBased {
     }
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
-        self.recall.update(belief);
+        self.recall.update(map, params, belief);
         if let Some(a) = self.recall.warm_up_action(params, belief) {
             return a;
         }
