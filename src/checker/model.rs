@@ -1,7 +1,9 @@
 //! The canonical scenario's transition model on the grid, built from the same behaviour models
 //! the mirror simulator runs: each grid state is turned into a [`Scene`], the car's acceleration
 //! and the pedestrian's speed come from `behavior::{driver_accel, pedestrian_speed}`, the
-//! kinematics from `behavior::advance`, collisions from the same oriented boxes.
+//! kinematics from `behavior::advance`, collisions from the same oriented boxes. The ego holds
+//! its action for the model step and moves as in the worlds, one Euler step per simulation
+//! step ([`Model::ego_advance`]); the cars' kinematics take the model step whole.
 //!
 //! The transition factorizes per agent given the state, so nothing is stored but the two
 //! decisions per state; successors are generated on the fly in every sweep.
@@ -306,7 +308,7 @@ impl Model {
         let vmax = self.params.speed_limit;
         let (es, ev) = (g.ego_s.value(d.ego_s), g.speed.value(d.ego_v));
         for (a, out) in sc.ego.iter_mut().enumerate() {
-            let (s, v) = advance(es, ev, self.params.ego_actions[a], dt, vmax);
+            let (s, v) = self.ego_advance(es, ev, a);
             g.ego_weights(s, v, out);
         }
         sc.car.clear();
@@ -513,12 +515,20 @@ impl Model {
             return 0;
         }
         let mut bits = 0u16;
+        let mut ego_at = Vec::with_capacity(substeps + 1);
         for a in 0..4 {
-            let es1 = advance(es, ev, self.params.ego_actions[a], dt, vmax).0;
+            // The ego's position at each simulation step of the model step.
+            ego_at.clear();
+            let (mut s, mut v) = (es, ev);
+            ego_at.push(s);
+            for _ in 0..substeps {
+                (s, v) = advance(s, v, self.params.ego_actions[a], self.params.dt, vmax);
+                ego_at.push(s);
+            }
             for k in 0..n_out {
                 let hit = (1..=substeps).any(|j| {
                     let f = j as f64 / substeps as f64;
-                    let (pos, h) = map.ego().pose(es + f * (es1 - es));
+                    let (pos, h) = map.ego().pose(ego_at[j]);
                     let ego = OrientedBox::new(pos, h, ego_dims.length, ego_dims.width);
                     let car_hit = car.first().is_some_and(|(r, s0, ends)| {
                         let (p, h) = map.routes[*r].pose(s0 + f * (ends[k] - s0));
@@ -547,6 +557,17 @@ impl Model {
     pub fn model_params(&self) -> &Params {
         &self.model_params
     }
+
+    /// The ego's (s, v) after holding action `a` for one model step from (`s`, `v`): one Euler
+    /// step ([`advance`]) per simulation step, as the worlds move it. One Euler step over the
+    /// whole model step would stop a braking ego up to 0.8 m short of where it stops.
+    pub fn ego_advance(&self, s: f64, v: f64, a: usize) -> (f64, f64) {
+        let steps = self.checker.steps_per_model_step(self.params.dt);
+        let accel = self.params.ego_actions[a];
+        (0..steps).fold((s, v), |(s, v), _| {
+            advance(s, v, accel, self.params.dt, self.params.speed_limit)
+        })
+    }
 }
 
 /// The pedestrian's mean speed over one model step of `steps` simulation steps (`params.dt`
@@ -565,9 +586,10 @@ fn ped_speed_when_ego_starts(
     let (s0, dt) = (scene.ego.s, params.dt);
     let mut walked = 0.0;
     for j in 0..steps {
-        let t = f64::from(j) * dt;
-        sc.ego.speed = accel * t;
-        sc.ego.s = s0 + 0.5 * accel * t * t;
+        // Where the world's Euler steps put the ego after j steps from rest.
+        let j = f64::from(j);
+        sc.ego.speed = accel * j * dt;
+        sc.ego.s = s0 + accel * dt * dt * j * (j + 1.0) / 2.0;
         (sc.ego.pos, sc.ego.heading) = map.ego().pose(sc.ego.s);
         let idx = SceneIndex::new(map, &sc);
         let v = pedestrian_speed(map, params, &sc, &idx, 0);

@@ -22,10 +22,11 @@ pub const FORMAT_VERSION: u32 = 1;
 /// 4: a node with the ego's front just on the junction; 5: the pedestrians' kerb decision
 /// of the paper, `behavior::kerb_wait`; 6: a vehicle whose box is over a crossing's walking
 /// area holds its kerb pedestrians, and the ego's first such position is a node; 7: that
-/// position is an edge, with a node 1 cm short of it too; the
+/// position is an edge, with a node 1 cm short of it too; 8: the ego moves one Euler step
+/// per simulation step within the model step, as in the worlds; the
 /// pedestrian registration thresholds as nodes are `Resolution::registration_nodes`, part of
 /// the key).
-pub const MODEL_VERSION: u32 = 7;
+pub const MODEL_VERSION: u32 = 8;
 const SCALE: f64 = 65535.0;
 
 /// Rounds down, so stored values stay lower bounds.
