@@ -522,10 +522,14 @@ fn decide_belief_averages_q_and_ps_over_hypotheses() {
             }
             assert_eq!(mask, safe_actions(&ps, t.meta.checker.threshold));
         }
-        // A certain belief: the decomposition of its scene.
+        // A certain belief: the decomposition of its scene (P_S as the shield evaluates that
+        // belief: a kerb pedestrian held by a car on its crossing waits).
         let (a, q, ps, _) =
             DecomposedQ::safe(net.clone(), t.clone(), ShieldKind::Threshold).decide(&map, s);
-        let (qd, psd) = fused_q_ps(&net, &t, &map, s);
+        let (qd, _) = fused_q_ps(&net, &t, &map, s);
+        let psd = t
+            .safety_belief(&map, &Belief::new(s.clone()), Qmdp::Presence)
+            .ps;
         assert_eq!((q, ps), (qd, psd));
         assert!(a < 4);
         checked += 1;

@@ -284,11 +284,17 @@ impl Belief {
                 self.noise_margin(map, o.pos)
             });
             let back = params.pedestrian.v_walk * hold.max(0.0);
-            nominal = (at - back).max(0.0);
-            spans.push((
-                (at - margin).max(0.0) - back,
-                (at + margin).min(kerb) - back,
-            ));
+            if back > 0.0 {
+                nominal = (at - back).max(0.0);
+            }
+            if margin == 0.0 {
+                spans.push((nominal, nominal));
+            } else {
+                spans.push((
+                    (at - margin).max(0.0) - back,
+                    (at + margin).min(kerb) - back,
+                ));
+            }
         } else if margin == 0.0 {
             spans.push((at, at)); // exact: nothing to rule out
         } else {
@@ -325,7 +331,11 @@ impl Belief {
                 nominal = gap.0;
             }
         }
+        // Back to arc length; the observed position exactly as it was (no rounding).
         let to_s = |x: f64| {
+            if x == at {
+                return on.s;
+            }
             let x = x.clamp(0.0, len);
             if dir >= 0.0 { x } else { len - x }
         };
