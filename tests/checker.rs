@@ -336,6 +336,23 @@ fn paper_table() -> &'static PsTable {
     })
 }
 
+/// Pedestrian `id` on crossing `k` at arc length `s`, on its centre line, walking the path's way.
+fn ped_on(map: &Map, id: u32, k: usize, s: f64, speed: f64) -> Pedestrian {
+    let (pos, heading) = map.crossings[k].path.to_world(s, 0.0);
+    Pedestrian {
+        id,
+        pos,
+        heading,
+        speed,
+        on: Some(OnCrossing {
+            crossing: k,
+            s,
+            t: 0.0,
+            dir: 1.0,
+        }),
+    }
+}
+
 fn ego(map: &Map, s: f64, v: f64) -> EgoState {
     let (pos, heading) = map.ego().pose(s);
     EgoState {
@@ -554,21 +571,7 @@ fn the_noise_interval_of_a_pedestrian_on_the_road_is_its_exact_worst_case() {
     let (map, t) = coarse_table();
     let k = map.crossing_by_id("C_c1").unwrap();
     let c = &map.crossings[k];
-    let ped_at = |s: f64| {
-        let (pos, heading) = c.path.to_world(s, 0.0);
-        Pedestrian {
-            id: 3,
-            pos,
-            heading,
-            speed: 1.0,
-            on: Some(OnCrossing {
-                crossing: k,
-                s,
-                t: 0.0,
-                dir: 1.0,
-            }),
-        }
-    };
+    let ped_at = |s: f64| ped_on(&map, 3, k, s, 1.0);
     let scene = Scene {
         step: 0,
         ego: ego(&map, map.ego().stop_line_s - 2.0, 0.0),
@@ -659,19 +662,7 @@ fn a_pedestrian_cannot_have_stepped_out_while_its_crossing_was_held() {
     let k = map.crossings.iter().position(|c| c.id == "C_c1").unwrap();
     let kerb = safeturn::behavior::kerb_s(&map, k, 1.0);
     let s = kerb + 0.3;
-    let (pos, heading) = map.crossings[k].path.to_world(s, 0.0);
-    let ped = Pedestrian {
-        id: 3,
-        pos,
-        heading,
-        speed: 0.0,
-        on: Some(OnCrossing {
-            crossing: k,
-            s,
-            t: 0.0,
-            dir: 1.0,
-        }),
-    };
+    let ped = ped_on(&map, 3, k, s, 0.0);
     let scene = Scene {
         step: 0,
         ego: ego(&map, map.ego().stop_line_s - 2.0, 0.0),
@@ -695,7 +686,7 @@ fn a_pedestrian_cannot_have_stepped_out_while_its_crossing_was_held() {
     assert!((free[0].0 - (s - m)).abs() < 1e-9 && (free[0].1 - (s + m)).abs() < 1e-9);
     let mut holds = vec![0.0; map.crossings.len()];
     holds[k] = 2.0;
-    let held = b.with_kerb_holds(holds);
+    let held = b.with_ego_holds(holds);
     let (shown, spans) = held.shield_pedestrian(&map, &params, &idx, &ped);
     let gap_end = kerb + PAST_KERB_MIN_SPEED * 2.0;
     assert!(
@@ -721,19 +712,7 @@ fn a_kerb_pedestrian_held_by_a_car_on_its_crossing_does_not_hold_the_ego() {
     let map = Map::load_default().unwrap();
     let t = paper_table();
     let k = map.crossings.iter().position(|c| c.id == "C_c2").unwrap();
-    let (pos, heading) = map.crossings[k].path.to_world(1.5, 0.0);
-    let kerb_ped = Pedestrian {
-        id: 7,
-        pos,
-        heading,
-        speed: 0.0,
-        on: Some(OnCrossing {
-            crossing: k,
-            s: 1.5,
-            t: 0.0,
-            dir: 1.0,
-        }),
-    };
+    let kerb_ped = ped_on(&map, 7, k, 1.5, 0.0);
     let r = map.route_by_id("WE").unwrap();
     let (pos, heading) = map.routes[r].pose(44.4);
     let holder = Car {

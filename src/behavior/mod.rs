@@ -40,6 +40,27 @@ pub struct VehicleView {
     pub routes: Vec<RouteMatch>,
 }
 
+impl VehicleView {
+    /// The ego as the rules see it, on its own route.
+    pub fn ego(map: &Map, ego: &crate::scene::EgoState) -> Self {
+        let dims = map.vtypes.ego;
+        VehicleView {
+            agent: Agent::Ego,
+            id: None,
+            pos: ego.pos,
+            heading: ego.heading,
+            speed: ego.speed,
+            length: dims.length,
+            width: dims.width,
+            routes: vec![RouteMatch {
+                route: map.ego_route,
+                s: ego.s,
+                t: 0.0,
+            }],
+        }
+    }
+}
+
 /// Per-scene precomputation shared by all rules evaluated on that scene. Index 0 is the ego.
 #[derive(Debug, Clone, Default)]
 pub struct SceneIndex {
@@ -49,21 +70,7 @@ pub struct SceneIndex {
 impl SceneIndex {
     pub fn new(map: &Map, scene: &Scene) -> Self {
         let mut vehicles = Vec::with_capacity(1 + scene.cars.len());
-        let ego_dims = map.vtypes.ego;
-        vehicles.push(VehicleView {
-            agent: Agent::Ego,
-            id: None,
-            pos: scene.ego.pos,
-            heading: scene.ego.heading,
-            speed: scene.ego.speed,
-            length: ego_dims.length,
-            width: ego_dims.width,
-            routes: vec![RouteMatch {
-                route: map.ego_route,
-                s: scene.ego.s,
-                t: 0.0,
-            }],
-        });
+        vehicles.push(VehicleView::ego(map, &scene.ego));
         let car_dims = map.vtypes.car;
         for (i, c) in scene.cars.iter().enumerate() {
             let routes = match c.route {
@@ -521,8 +528,8 @@ pub fn kerb_wait(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool
 
 /// Whether the ego alone holds crossing `k`'s kerb pedestrians ([`kerb_wait`]): while it does,
 /// none of them steps onto the road, whatever the other road users do.
-pub fn ego_holds_kerb(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool {
-    holds_kerb(map, params, idx.vehicle(Agent::Ego), k, &mut None)
+pub fn ego_holds_kerb(map: &Map, params: &Params, ego: &crate::scene::EgoState, k: usize) -> bool {
+    holds_kerb(map, params, &VehicleView::ego(map, ego), k, &mut None)
 }
 
 /// Whether vehicle `o` holds crossing `k`'s kerb pedestrians for [`kerb_wait`]; `area` caches

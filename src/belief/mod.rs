@@ -72,8 +72,8 @@ pub struct Belief {
     pedestrians: Vec<Track<Pedestrian>>,
     threshold: f64,
     ped_sigma: (f64, f64),
-    /// Per crossing, how long (s) its kerb pedestrians have been held (empty: unknown).
-    kerb_holds: Vec<f64>,
+    /// Per crossing, how long (s) the ego has held its kerb pedestrians (empty: unknown).
+    ego_holds: Vec<f64>,
 }
 
 fn mean_heading(hs: impl Iterator<Item = f64>) -> f64 {
@@ -147,7 +147,7 @@ impl Belief {
             pedestrians,
             threshold: PRESENCE_THRESHOLD,
             ped_sigma: (0.0, 0.0),
-            kerb_holds: Vec::new(),
+            ego_holds: Vec::new(),
         }
     }
 
@@ -183,7 +183,7 @@ impl Belief {
             pedestrians,
             threshold,
             ped_sigma: (0.0, 0.0),
-            kerb_holds: Vec::new(),
+            ego_holds: Vec::new(),
         }
     }
 
@@ -215,9 +215,9 @@ impl Belief {
     }
 
     /// The belief knowing, per crossing, how long (s) the ego has held that crossing's kerb
-    /// pedestrians ([`crate::behavior::kerb_holds_kerb`]); see [`Belief::shield_pedestrian`].
-    pub fn with_kerb_holds(mut self, holds: Vec<f64>) -> Self {
-        self.kerb_holds = holds;
+    /// pedestrians ([`crate::behavior::ego_holds_kerb`]); see [`Belief::shield_pedestrian`].
+    pub fn with_ego_holds(mut self, holds: Vec<f64>) -> Self {
+        self.ego_holds = holds;
         self
     }
 
@@ -247,7 +247,7 @@ impl Belief {
     /// - a pedestrian who has not stepped past its kerb point has decided nothing yet: the
     ///   interval stops at the kerb point (beyond it the pedestrian would be one who walks);
     /// - one who has stepped past it did so while no vehicle held the crossing, so not within
-    ///   the time the crossing has been held ([`Belief::with_kerb_holds`]); walking at least
+    ///   the time the ego has held it ([`Belief::with_ego_holds`]); walking at least
     ///   [`PAST_KERB_MIN_SPEED`] since, it is not within that distance past the kerb point;
     /// - one whom the cars on its crossing hold at the kerb
     ///   ([`crate::behavior::kerb_hold_time`], on `idx`, the index of the most likely scene,
@@ -298,7 +298,7 @@ impl Belief {
         } else if margin == 0.0 {
             spans.push((at, at)); // exact: nothing to rule out
         } else {
-            let held = self.kerb_holds.get(on.crossing).copied().unwrap_or(0.0);
+            let held = self.ego_holds.get(on.crossing).copied().unwrap_or(0.0);
             let gap = (kerb, kerb + PAST_KERB_MIN_SPEED * held);
             let (lo, hi) = (at - margin, at + margin);
             if gap.1 <= gap.0 {
@@ -312,20 +312,16 @@ impl Belief {
                 }
             }
             if spans.is_empty() {
-                let near: Vec<f64> = [gap.0, gap.1]
-                    .into_iter()
-                    .filter(|x| (x - at).abs() <= 2.0 * margin)
-                    .collect();
-                let ends = if near.is_empty() {
-                    vec![if at - gap.0 <= gap.1 - at {
-                        gap.0
-                    } else {
-                        gap.1
-                    }]
+                let nearer = if at - gap.0 <= gap.1 - at {
+                    gap.0
                 } else {
-                    near
+                    gap.1
                 };
-                spans.extend(ends.into_iter().map(|x| (x, x)));
+                for x in [gap.0, gap.1] {
+                    if x == nearer || (x - at).abs() <= 2.0 * margin {
+                        spans.push((x, x));
+                    }
+                }
             }
             if at < gap.1 {
                 nominal = gap.0;
@@ -449,7 +445,7 @@ impl Belief {
 }
 
 /// The slowest a pedestrian past its kerb point is taken to walk (m/s) when its position is
-/// bounded from the time its crossing has been held ([`Belief::shield_pedestrian`]): both
+/// bounded from the time the ego has held its crossing ([`Belief::shield_pedestrian`]): both
 /// worlds walk at exactly 1 m/s on the road (SUMO with dawdling 0), less 10 %.
 pub const PAST_KERB_MIN_SPEED: f64 = 0.9;
 

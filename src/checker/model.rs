@@ -519,12 +519,8 @@ impl Model {
         for a in 0..4 {
             // The ego's position at each simulation step of the model step.
             ego_at.clear();
-            let (mut s, mut v) = (es, ev);
-            ego_at.push(s);
-            for _ in 0..substeps {
-                (s, v) = advance(s, v, self.params.ego_actions[a], self.params.dt, vmax);
-                ego_at.push(s);
-            }
+            ego_at.push(es);
+            ego_at.extend(self.ego_steps(es, ev, a).map(|(s, _)| s));
             for k in 0..n_out {
                 let hit = (1..=substeps).any(|j| {
                     let f = j as f64 / substeps as f64;
@@ -562,11 +558,22 @@ impl Model {
     /// step ([`advance`]) per simulation step, as the worlds move it. One Euler step over the
     /// whole model step would stop a braking ego up to 0.8 m short of where it stops.
     pub fn ego_advance(&self, s: f64, v: f64, a: usize) -> (f64, f64) {
-        let steps = self.checker.steps_per_model_step(self.params.dt);
-        let accel = self.params.ego_actions[a];
-        (0..steps).fold((s, v), |(s, v), _| {
-            advance(s, v, accel, self.params.dt, self.params.speed_limit)
+        self.ego_steps(s, v, a).last().unwrap_or((s, v))
+    }
+
+    /// The ego's (s, v) after each simulation step of one model step under action `a`.
+    fn ego_steps(&self, s: f64, v: f64, a: usize) -> impl Iterator<Item = (f64, f64)> + use<> {
+        let (accel, dt, vmax) = (
+            self.params.ego_actions[a],
+            self.params.dt,
+            self.params.speed_limit,
+        );
+        let steps = self.checker.steps_per_model_step(dt) as usize;
+        std::iter::successors(Some((s, v)), move |&(s, v)| {
+            Some(advance(s, v, accel, dt, vmax))
         })
+        .skip(1)
+        .take(steps)
     }
 }
 

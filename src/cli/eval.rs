@@ -301,24 +301,30 @@ impl TableCmd {
             .iter()
             .map(|f| shard::read_file(f))
             .collect::<Result<Vec<_>>>()?;
-        let updaters: Option<Vec<&str>> = match &self.updater {
-            Some(spec) => Some(
-                UpdaterKind::parse_list(spec)?
-                    .into_iter()
-                    .map(|k| k.name())
-                    .collect(),
-            ),
-            None => None,
-        };
-        let policies: Option<Vec<&str>> = match &self.policy {
-            Some(spec) => Some(
-                PolicyKind::parse_list(spec)?
-                    .into_iter()
-                    .map(|k| k.name())
-                    .collect(),
-            ),
-            None => None,
-        };
+        let updaters: Option<Vec<&str>> = self
+            .updater
+            .as_deref()
+            .map(|spec| {
+                Ok::<_, Error>(
+                    UpdaterKind::parse_list(spec)?
+                        .iter()
+                        .map(|k| k.name())
+                        .collect(),
+                )
+            })
+            .transpose()?;
+        let policies: Option<Vec<&str>> = self
+            .policy
+            .as_deref()
+            .map(|spec| {
+                Ok::<_, Error>(
+                    PolicyKind::parse_list(spec)?
+                        .iter()
+                        .map(|k| k.name())
+                        .collect(),
+                )
+            })
+            .transpose()?;
         let keeps =
             |keep: &Option<Vec<&str>>, name: &str| keep.as_ref().is_none_or(|k| k.contains(&name));
         for f in &mut files {

@@ -10,6 +10,12 @@
 //! invisible to it (10 % at the first step alone), so the masked policies keep a standing ego
 //! standing for the episode's first model step and take their first decision at its end, on
 //! the decision grid ([`Recall::warm`]).
+//!
+//! It also counts, per crossing, the consecutive steps in which the ego has held that
+//! crossing's kerb pedestrians ([`crate::behavior::ego_holds_kerb`]): none of them can have
+//! stepped onto the road meanwhile, which bounds where a noisy observation may truly put them
+//! ([`Belief::with_ego_holds`]). Only the ego's holds count: its state is exact, the cars' are
+//! observed (counting them too was measured: docs/checker.md, version 8).
 
 use crate::belief::{Belief, Track};
 use crate::map::Map;
@@ -24,9 +30,9 @@ pub struct Recall {
     pedestrians: Vec<(Pedestrian, u32)>,
     /// Observations recorded since the last reset.
     observed: u32,
-    /// Per crossing, the consecutive steps up to the last observation in which its kerb
-    /// pedestrians were held.
-    kerb_holds: Vec<u32>,
+    /// Per crossing, the consecutive steps up to the last observation in which the ego held
+    /// its kerb pedestrians.
+    ego_holds: Vec<u32>,
 }
 
 impl Recall {
@@ -41,7 +47,7 @@ impl Recall {
         self.cars.clear();
         self.pedestrians.clear();
         self.observed = 0;
-        self.kerb_holds.clear();
+        self.ego_holds.clear();
     }
 
     /// Whether the episode's first model step (`horizon` steps) has been observed: from then
@@ -87,14 +93,10 @@ impl Recall {
                 .filter(|p| seen(p.id))
                 .map(|&p| (p, 0)),
         );
-        // Who holds each crossing's kerb pedestrians: the ego and the cars of this step's
-        // scene, with those recalled.
-        let mut scene = belief.most_likely().clone();
-        scene.cars.extend(self.recalled_cars(map, params.dt));
-        let idx = crate::behavior::SceneIndex::new(map, &scene);
-        self.kerb_holds.resize(map.crossings.len(), 0);
-        for (k, n) in self.kerb_holds.iter_mut().enumerate() {
-            *n = if crate::behavior::ego_holds_kerb(map, params, &idx, k) {
+        let ego = &belief.most_likely().ego;
+        self.ego_holds.resize(map.crossings.len(), 0);
+        for (k, n) in self.ego_holds.iter_mut().enumerate() {
+            *n = if crate::behavior::ego_holds_kerb(map, params, ego, k) {
                 n.saturating_add(1)
             } else {
                 0
@@ -102,24 +104,13 @@ impl Recall {
         }
     }
 
-    /// How long (s) each crossing's kerb pedestrians have surely been held
-    /// ([`crate::behavior::kerb_wait`] in every observed scene, with the recalled cars): the
-    /// consecutive steps, less [`HOLD_LATENCY_STEPS`] (a world may apply the hold a step
+    /// How long (s) the ego has surely held each crossing's kerb pedestrians: the consecutive
+    /// steps it held them, less [`HOLD_LATENCY_STEPS`] (a world may apply the hold a step
     /// late), times `dt`.
-    pub fn kerb_hold_times(&self, dt: f64) -> Vec<f64> {
-        self.kerb_holds
+    pub fn ego_hold_times(&self, dt: f64) -> Vec<f64> {
+        self.ego_holds
             .iter()
             .map(|&n| f64::from(n.saturating_sub(HOLD_LATENCY_STEPS)) * dt)
-            .collect()
-    }
-
-    /// The cars recalled at the last [`Recall::update`], advanced to its step. Entries of age
-    /// 0 are that step's detections, which the belief holds itself.
-    fn recalled_cars(&self, map: &Map, dt: f64) -> Vec<Car> {
-        self.cars
-            .iter()
-            .filter(|e| e.1 > 0)
-            .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
             .collect()
     }
 
@@ -127,9 +118,15 @@ impl Recall {
     /// certain tracks and the ego's holds ([`Recall::ego_hold_times`]), or `None` when there is
     /// neither (only needed when deciding).
     pub fn augment(&self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
-        let holds = self.kerb_hold_times(dt);
+        let holds = self.ego_hold_times(dt);
         let held = holds.iter().any(|&t| t > 0.0);
-        let recalled_cars = self.recalled_cars(map, dt);
+        // Entries of age 0 are this step's detections, which the belief holds itself.
+        let recalled_cars: Vec<Car> = self
+            .cars
+            .iter()
+            .filter(|e| e.1 > 0)
+            .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
+            .collect();
         let recalled_peds: Vec<Pedestrian> = self
             .pedestrians
             .iter()
@@ -137,7 +134,7 @@ impl Recall {
             .map(|&(p, age)| advance_pedestrian(map, p, dt * f64::from(age)))
             .collect();
         if recalled_cars.is_empty() && recalled_peds.is_empty() {
-            return held.then(|| belief.clone().with_kerb_holds(holds));
+            return held.then(|| belief.clone().with_ego_holds(holds));
         }
         let scene = belief.most_likely();
         fn certain<T>(id: crate::scene::EntityId, x: T) -> Track<T> {
@@ -163,7 +160,7 @@ impl Recall {
                 belief.threshold(),
             )
             .with_ped_noise(belief.ped_noise())
-            .with_kerb_holds(holds),
+            .with_ego_holds(holds),
         )
     }
 }
@@ -248,22 +245,22 @@ mod tests {
         // Standing short of the line the ego holds nobody: nothing to add to the belief.
         let standing = belief_with_ego(&map, map.ego().stop_line_s - 3.0, 0.0);
         r.update(&map, &params, &standing);
-        assert!(r.kerb_hold_times(params.dt).iter().all(|&t| t == 0.0));
+        assert!(r.ego_hold_times(params.dt).iter().all(|&t| t == 0.0));
         assert!(r.augment(&map, params.dt, &standing).is_none());
         // Rolling towards the south crossing it holds that crossing's kerb pedestrians; the
         // first HOLD_LATENCY_STEPS steps do not count.
         let rolling = belief_with_ego(&map, map.ego().stop_line_s - 1.0, 2.0);
         for n in 1..=6u32 {
             r.update(&map, &params, &rolling);
-            let t = r.kerb_hold_times(params.dt)[c1];
+            let t = r.ego_hold_times(params.dt)[c1];
             let want = f64::from(n.saturating_sub(HOLD_LATENCY_STEPS)) * params.dt;
             assert!((t - want).abs() < 1e-12, "step {n}: {t} against {want}");
         }
         assert!(r.augment(&map, params.dt, &rolling).is_some());
         // One step without the hold starts the count afresh.
         r.update(&map, &params, &standing);
-        assert_eq!(r.kerb_hold_times(params.dt)[c1], 0.0);
+        assert_eq!(r.ego_hold_times(params.dt)[c1], 0.0);
         r.reset();
-        assert!(r.kerb_hold_times(params.dt).is_empty());
+        assert!(r.ego_hold_times(params.dt).is_empty());
     }
 }
