@@ -10,6 +10,7 @@
 //! - [`sensor`]: one sensor call on a crowded scene, and the occlusion tests alone.
 //! - [`mirror`]: the mirror simulator's episodes/s and entity-steps/s.
 //! - [`sumo`]: libsumo's own step against the whole controller loop.
+//! - [`check`]: the model checker's build of one table (wall and CPU time, peak memory).
 
 use std::path::Path;
 use std::sync::Arc;
@@ -905,4 +906,52 @@ pub fn cpu_seconds() -> Option<f64> {
     let f: Vec<&str> = after.split_whitespace().collect();
     let (u, s): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
     Some((u + s) / 100.0)
+}
+
+/// One build of the model checker's table ([`check`]).
+#[derive(Debug, Clone, Serialize)]
+pub struct CheckReport {
+    pub resolution: crate::checker::Resolution,
+    pub threads: usize,
+    pub stats: crate::checker::SolveStats,
+    pub wall_s: f64,
+    /// CPU time of the process (user + system) over the build, and its peak resident set
+    /// (None where getrusage is unavailable).
+    pub cpu_s: Option<f64>,
+    pub peak_rss_mib: Option<f64>,
+}
+
+/// Builds the table for `checker` in memory (no cache read or written) and measures it.
+pub fn check(
+    map: &Map,
+    params: &Params,
+    checker: &crate::checker::CheckerParams,
+) -> Result<CheckReport> {
+    let cpu0 = usage().map(|u| u.0);
+    let start = Instant::now();
+    let (_, stats) = crate::checker::build_table(map, params, checker, false)?;
+    let wall_s = start.elapsed().as_secs_f64();
+    let end = usage();
+    Ok(CheckReport {
+        resolution: checker.res,
+        threads: rayon::current_num_threads(),
+        stats,
+        wall_s,
+        cpu_s: cpu0.zip(end).map(|(a, b)| b.0 - a),
+        peak_rss_mib: end.map(|u| u.1),
+    })
+}
+
+/// (CPU seconds, peak RSS in MiB) of this process so far.
+fn usage() -> Option<(f64, f64)> {
+    // SAFETY: getrusage writes the struct it is given and nothing else.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
+        return None;
+    }
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    Some((
+        secs(ru.ru_utime) + secs(ru.ru_stime),
+        ru.ru_maxrss as f64 / 1024.0,
+    ))
 }

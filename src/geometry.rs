@@ -42,6 +42,8 @@ pub struct Frenet {
 pub struct Polyline {
     points: Vec<Vec2>,
     cum: Vec<f64>,
+    /// Per segment: its unit direction and heading.
+    dirs: Vec<(Vec2, f64)>,
 }
 
 impl Polyline {
@@ -64,7 +66,17 @@ impl Polyline {
         for w in pts.windows(2) {
             cum.push(cum.last().unwrap() + (w[1] - w[0]).norm());
         }
-        Some(Self { points: pts, cum })
+        let dirs = (0..pts.len() - 1)
+            .map(|i| {
+                let d = (pts[i + 1] - pts[i]) / (cum[i + 1] - cum[i]);
+                (d, d.y.atan2(d.x))
+            })
+            .collect();
+        Some(Self {
+            points: pts,
+            cum,
+            dirs,
+        })
     }
 
     /// Concatenates polylines end to end (each is expected to start where the previous ends).
@@ -93,16 +105,16 @@ impl Polyline {
     }
 
     fn segment_dir(&self, i: usize) -> Vec2 {
-        (self.points[i + 1] - self.points[i]) / (self.cum[i + 1] - self.cum[i])
+        self.dirs[i].0
     }
 
     /// Position and heading of the Frenet point (s, t).
     pub fn to_world(&self, s: f64, t: f64) -> (Vec2, f64) {
         let i = self.segment_index(s);
-        let d = self.segment_dir(i);
+        let (d, heading) = self.dirs[i];
         let normal = v2(-d.y, d.x);
         let p = self.points[i] + d * (s - self.cum[i]) + normal * t;
-        (p, d.y.atan2(d.x))
+        (p, heading)
     }
 
     pub fn point_at(&self, s: f64) -> Vec2 {
@@ -110,8 +122,7 @@ impl Polyline {
     }
 
     pub fn heading_at(&self, s: f64) -> f64 {
-        let d = self.segment_dir(self.segment_index(s));
-        d.y.atan2(d.x)
+        self.dirs[self.segment_index(s)].1
     }
 
     /// Nearest-point projection. Points beyond the ends project onto the extended end

@@ -751,3 +751,55 @@ fn a_kerb_pedestrian_held_by_a_car_on_its_crossing_does_not_hold_the_ego() {
         "a held one does not, before the ego is over its area: {holding:?}"
     );
 }
+
+/// The compiled solver sums `transitions`; the final table sums `acts`: the same model.
+#[test]
+fn transitions_sum_to_the_actions_values() {
+    let (_, m) = model(Resolution::COARSE, 0.1, 0.1);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let v: Vec<f64> = (0..m.n_states()).map(|_| rng.random::<f64>()).collect();
+    let (mut sc, mut tr, mut acts) = (ModelScratch::default(), Default::default(), Vec::new());
+    let mut checked = 0;
+    while checked < 3000 {
+        let st = rng.random_range(0..m.n_states());
+        if m.terminal_value(st).is_some() {
+            continue;
+        }
+        m.acts(st, &v, &mut sc, &mut acts);
+        m.transitions(st, &mut sc, &mut tr);
+        let tr: &safeturn::checker::sound::Transitions = &tr;
+        assert_eq!(tr.acts.len(), acts.len());
+        let mut from = 0;
+        for (a, (&(end, collided, terms), act)) in tr.acts.iter().zip(&acts).enumerate() {
+            let (mut r, mut mass, mut p) = (0.0, collided, 0.0);
+            for &(t, w) in &tr.succ[from..end] {
+                if t == st {
+                    p += w;
+                } else {
+                    r += w * v[t];
+                    mass += w;
+                }
+            }
+            from = end;
+            let close = |x: f64, y: f64| (x - y).abs() <= 1e-12 * (1.0 + y.abs());
+            assert!(
+                close(r, act.r) && close(mass, act.m) && close(p, act.p),
+                "state {st} action {a}: ({r}, {mass}, {p}) against ({}, {}, {})",
+                act.r,
+                act.m,
+                act.p
+            );
+            assert!(
+                close(mass + p, 1.0),
+                "state {st} action {a}: mass {}",
+                mass + p
+            );
+            assert!(
+                terms >= act.terms,
+                "state {st} action {a}: {terms} < {}",
+                act.terms
+            );
+        }
+        checked += 1;
+    }
+}

@@ -176,6 +176,14 @@ impl Bellman for ExplicitMdp {
         }
     }
 
+    fn transitions(&self, st: usize, _: &mut (), out: &mut sound::Transitions) {
+        out.clear();
+        for succ in &self.choices[st] {
+            out.succ.extend_from_slice(succ);
+            out.end_action(0.0, succ.len() as u32);
+        }
+    }
+
     fn stay_groups(
         &self,
         st: usize,

@@ -514,33 +514,48 @@ impl Model {
         if car.is_empty() && ped.is_none() {
             return 0;
         }
+        // The boxes at each simulation step of the model step: the car's per noise outcome, the
+        // ego's and the pedestrian's per action.
+        let fracs: Vec<f64> = (1..=substeps).map(|j| j as f64 / substeps as f64).collect();
+        let car_boxes: Vec<Vec<OrientedBox>> = match car.first() {
+            None => vec![],
+            Some((r, s0, ends)) => ends
+                .iter()
+                .map(|&end| {
+                    fracs
+                        .iter()
+                        .map(|f| {
+                            let (p, h) = map.routes[*r].pose(s0 + f * (end - s0));
+                            OrientedBox::new(p, h, map.vtypes.car.length, map.vtypes.car.width)
+                        })
+                        .collect()
+                })
+                .collect(),
+        };
         let mut bits = 0u16;
-        let mut ego_at = Vec::with_capacity(substeps + 1);
         for a in 0..4 {
-            // The ego's position at each simulation step of the model step.
-            ego_at.clear();
-            ego_at.push(es);
-            ego_at.extend(self.ego_steps(es, ev, a).map(|(s, _)| s));
-            for k in 0..n_out {
-                let hit = (1..=substeps).any(|j| {
-                    let f = j as f64 / substeps as f64;
-                    let (pos, h) = map.ego().pose(ego_at[j]);
-                    let ego = OrientedBox::new(pos, h, ego_dims.length, ego_dims.width);
-                    let car_hit = car.first().is_some_and(|(r, s0, ends)| {
-                        let (p, h) = map.routes[*r].pose(s0 + f * (ends[k] - s0));
-                        ego.overlaps(&OrientedBox::new(
-                            p,
-                            h,
-                            map.vtypes.car.length,
-                            map.vtypes.car.width,
-                        ))
-                    });
-                    let ped_hit = ped.is_some_and(|(c, s0, s1)| {
+            let ego: Vec<OrientedBox> = self
+                .ego_steps(es, ev, a)
+                .map(|(s, _)| {
+                    let (pos, h) = map.ego().pose(s);
+                    OrientedBox::new(pos, h, ego_dims.length, ego_dims.width)
+                })
+                .collect();
+            let ped_hit: Vec<bool> = match ped {
+                None => vec![false; substeps],
+                Some((c, s0, s1)) => fracs
+                    .iter()
+                    .zip(&ego)
+                    .map(|(f, eb)| {
                         let (p, h) = map.crossings[c].path.to_world(s0 + f * (s1[a] - s0), 0.0);
                         let (l, w) = ped_boxes[c];
-                        ego.overlaps(&OrientedBox::new(p, h, l, w))
-                    });
-                    car_hit || ped_hit
+                        eb.overlaps(&OrientedBox::new(p, h, l, w))
+                    })
+                    .collect(),
+            };
+            for k in 0..n_out {
+                let hit = (0..substeps).any(|j| {
+                    ped_hit[j] || car_boxes.get(k).is_some_and(|cb| ego[j].overlaps(&cb[j]))
                 });
                 if hit {
                     bits |= 1 << (3 * a + k);

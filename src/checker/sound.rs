@@ -77,6 +77,28 @@ impl Act {
     }
 }
 
+/// The transitions of one state: per action, its successors with their probabilities (repeats
+/// allowed, the state itself included), the mass that collides on the way (value 0, no
+/// successor state) and the number of products summed (for [`Act`]'s rounding bound).
+#[derive(Debug, Default)]
+pub struct Transitions {
+    pub succ: Vec<(usize, f64)>,
+    /// Per action: the end of its successors in `succ`, its collided mass, its product count.
+    pub acts: Vec<(usize, f64, u32)>,
+}
+
+impl Transitions {
+    pub fn clear(&mut self) {
+        self.succ.clear();
+        self.acts.clear();
+    }
+
+    /// Closes the current action.
+    pub fn end_action(&mut self, collided: f64, terms: u32) {
+        self.acts.push((self.succ.len(), collided, terms));
+    }
+}
+
 /// What the certified solver needs from a model.
 pub trait Bellman: Sync {
     type Scratch: Default + Send;
@@ -85,6 +107,8 @@ pub trait Bellman: Sync {
     fn terminal(&self, st: usize) -> Option<f64>;
     /// The actions of a non-terminal state summed against `v`.
     fn acts(&self, st: usize, v: &[f64], sc: &mut Self::Scratch, out: &mut Vec<Act>);
+    /// The transitions of a non-terminal state, action by action, as [`Act`] sums them.
+    fn transitions(&self, st: usize, sc: &mut Self::Scratch, out: &mut Transitions);
     /// Groups of actions of a non-terminal state that may stay in `block`: (action bit mask,
     /// sorted successors) for every action whose successors all lie in `block` and whose motion
     /// collides with nothing; actions with the same successor distribution share a group.
@@ -353,6 +377,7 @@ fn solve_block<B: Bellman>(
     stats: &mut SolveStats,
 ) -> BlockReport {
     let ecs = end_components(m, range.clone());
+    let cb = Compiled::new(m, &range, lo, hi);
     let len = range.len();
     let mut next = vec![0f64; len];
     let mut res = cfg.residual;
@@ -361,7 +386,7 @@ fn solve_block<B: Bellman>(
     let mut certified = false;
     loop {
         loop {
-            last_res = lower_sweep(m, &range, lo, &mut next, &ecs);
+            last_res = lower_sweep(m, &cb, &range, lo, &mut next, &ecs);
             lower += 1;
             if last_res <= res || lower >= MAX_LOWER_SWEEPS {
                 break;
@@ -378,7 +403,7 @@ fn solve_block<B: Bellman>(
         let budget = VERIFY_SWEEPS.max(lower / 2);
         for _ in 0..budget {
             upper += 1;
-            if upper_sweep(m, &range, hi, &mut next, &ecs) {
+            if upper_sweep(m, &cb, &range, hi, &mut next, &ecs) {
                 certified = true;
                 break;
             }
@@ -401,7 +426,7 @@ fn solve_block<B: Bellman>(
             }
         }
         upper += 1;
-        let ok = upper_sweep(m, &range, hi, &mut next, &ecs);
+        let ok = upper_sweep(m, &cb, &range, hi, &mut next, &ecs);
         assert!(ok, "U = 1 must verify");
         tighten = FALLBACK_SWEEPS;
         stats.fallback_blocks += 1;
@@ -418,7 +443,7 @@ fn solve_block<B: Bellman>(
         cert.copy_from_slice(&hi[range.clone()]);
         hi[range.clone()].copy_from_slice(&next);
         upper += 1;
-        if !upper_sweep(m, &range, hi, &mut next, &ecs) {
+        if !upper_sweep(m, &cb, &range, hi, &mut next, &ecs) {
             hi[range.clone()].copy_from_slice(&cert);
             break;
         }
@@ -462,30 +487,28 @@ fn gap<B: Bellman>(m: &B, range: &Range<usize>, lo: &[f64], hi: &[f64]) -> f64 {
 /// decrease), then each MEC lifted to its largest value. Returns the largest change.
 fn lower_sweep<B: Bellman>(
     m: &B,
+    cb: &Compiled,
     range: &Range<usize>,
     lo: &mut [f64],
     next: &mut [f64],
     ecs: &EndComponents,
 ) -> f64 {
-    let v = &*lo;
-    next.par_chunks_mut(CHUNK).enumerate().for_each_init(
-        || (B::Scratch::default(), Vec::new()),
-        |(sc, acts), (ci, out)| {
+    let v = &lo[range.clone()];
+    next.par_chunks_mut(CHUNK)
+        .enumerate()
+        .for_each(|(ci, out)| {
             for (j, o) in out.iter_mut().enumerate() {
-                let st = range.start + ci * CHUNK + j;
-                *o = match m.terminal(st) {
+                let i = ci * CHUNK + j;
+                *o = match m.terminal(range.start + i) {
                     Some(t) => t,
-                    None => {
-                        m.acts(st, v, sc, acts);
-                        acts.iter()
-                            .filter_map(Act::ratio_lo)
-                            .fold(v[st], f64::max)
-                            .min(1.0)
-                    }
+                    None => cb
+                        .state_acts(i)
+                        .filter_map(|a| cb.act(a, v, &cb.r_lo, v[i]).ratio_lo())
+                        .fold(v[i], f64::max)
+                        .min(1.0),
                 };
             }
-        },
-    );
+        });
     for mem in &ecs.members {
         let top = mem.iter().map(|&i| next[i as usize]).fold(0.0, f64::max);
         for &i in mem {
@@ -505,43 +528,41 @@ fn lower_sweep<B: Bellman>(
 /// to their best exit (their staying actions are left out; U is constant on each MEC).
 fn upper_sweep<B: Bellman>(
     m: &B,
+    cb: &Compiled,
     range: &Range<usize>,
     hi: &[f64],
     next: &mut [f64],
     ecs: &EndComponents,
 ) -> bool {
+    let v = &hi[range.clone()];
     let ok = next
         .par_chunks_mut(CHUNK)
         .enumerate()
-        .map_init(
-            || (B::Scratch::default(), Vec::new()),
-            |(sc, acts), (ci, out)| {
-                let mut ok = true;
-                for (j, o) in out.iter_mut().enumerate() {
-                    let local = ci * CHUNK + j;
-                    let st = range.start + local;
-                    if let Some(t) = m.terminal(st) {
-                        *o = t;
-                        continue;
-                    }
-                    let u = hi[st];
-                    m.acts(st, hi, sc, acts);
-                    let stay = ecs.stay[local];
-                    let mut y = 0.0f64;
-                    for (a, act) in acts.iter().enumerate() {
-                        let x = act.ratio_hi();
-                        ok &= u >= 1.0 || act.uniform || x.is_none_or(|x| x <= u);
-                        if stay & (1 << a) == 0
-                            && let Some(x) = x
-                        {
-                            y = y.max(x);
-                        }
-                    }
-                    *o = u.min(y);
+        .map(|(ci, out)| {
+            let mut ok = true;
+            for (j, o) in out.iter_mut().enumerate() {
+                let i = ci * CHUNK + j;
+                if let Some(t) = m.terminal(range.start + i) {
+                    *o = t;
+                    continue;
                 }
-                ok
-            },
-        )
+                let u = v[i];
+                let stay = ecs.stay[i];
+                let mut y = 0.0f64;
+                for (a, j) in cb.state_acts(i).enumerate() {
+                    let act = cb.act(j, v, &cb.r_hi, u);
+                    let x = act.ratio_hi();
+                    ok &= u >= 1.0 || act.uniform || x.is_none_or(|x| x <= u);
+                    if stay & (1 << a) == 0
+                        && let Some(x) = x
+                    {
+                        y = y.max(x);
+                    }
+                }
+                *o = u.min(y);
+            }
+            ok
+        })
         .reduce(|| true, |a, b| a && b);
     for mem in &ecs.members {
         let top = mem.iter().map(|&i| next[i as usize]).fold(0.0, f64::max);
@@ -551,6 +572,147 @@ fn upper_sweep<B: Bellman>(
         }
     }
     ok
+}
+
+/// One block's transitions, compiled once before its sweeps: the successors outside the
+/// block's non-terminal states (terminal states, blocks solved before) have final values, so
+/// each action keeps their sums against L and U as constants and lists only the successors
+/// whose values still change (local indices). A sweep is then a sparse product over those.
+#[derive(Default)]
+struct Compiled {
+    /// Per local state, its actions `acts[i]..acts[i + 1]` (none for a terminal state).
+    acts: Vec<u32>,
+    /// Per action: Σ T over the successors other than the state (collided mass included),
+    /// the constant parts of Σ T·L and Σ T·U, the number of products summed, and the common U
+    /// of the constant successors (+∞: there are none; NaN: they differ or some mass collides).
+    m: Vec<f64>,
+    r_lo: Vec<f64>,
+    r_hi: Vec<f64>,
+    terms: Vec<u32>,
+    uni_hi: Vec<f64>,
+    /// Per action, its changing successors `to[ent[j]..ent[j + 1]]` with probabilities `w`.
+    ent: Vec<u32>,
+    to: Vec<u32>,
+    w: Vec<f64>,
+}
+
+impl Compiled {
+    fn new<B: Bellman>(m: &B, range: &Range<usize>, lo: &[f64], hi: &[f64]) -> Self {
+        let parts: Vec<Compiled> = (0..range.len().div_ceil(CHUNK))
+            .into_par_iter()
+            .map_init(
+                || (B::Scratch::default(), Transitions::default()),
+                |(sc, tr), ci| {
+                    let mut out = Compiled::default();
+                    out.acts.push(0);
+                    out.ent.push(0);
+                    let end = (range.start + (ci + 1) * CHUNK).min(range.end);
+                    for st in range.start + ci * CHUNK..end {
+                        if m.terminal(st).is_none() {
+                            m.transitions(st, sc, tr);
+                            out.push_state(m, st, range, tr, lo, hi);
+                        }
+                        out.acts.push(out.m.len() as u32);
+                    }
+                    out
+                },
+            )
+            .collect();
+        let mut c = Compiled::default();
+        c.acts.push(0);
+        c.ent.push(0);
+        for p in parts {
+            let (a0, e0) = (c.m.len() as u32, c.to.len() as u32);
+            c.acts.extend(p.acts[1..].iter().map(|&x| x + a0));
+            c.ent.extend(p.ent[1..].iter().map(|&x| x + e0));
+            c.m.extend(p.m);
+            c.r_lo.extend(p.r_lo);
+            c.r_hi.extend(p.r_hi);
+            c.terms.extend(p.terms);
+            c.uni_hi.extend(p.uni_hi);
+            c.to.extend(p.to);
+            c.w.extend(p.w);
+        }
+        c
+    }
+
+    fn push_state<B: Bellman>(
+        &mut self,
+        m: &B,
+        st: usize,
+        range: &Range<usize>,
+        tr: &mut Transitions,
+        lo: &[f64],
+        hi: &[f64],
+    ) {
+        let mut from = 0;
+        for &(end, collided, terms) in &tr.acts {
+            let succ = &mut tr.succ[from..end];
+            from = end;
+            succ.sort_unstable_by_key(|x| x.0);
+            let (mut mass, mut r_lo, mut r_hi) = (collided, 0.0, 0.0);
+            let mut uni = if collided > 0.0 {
+                f64::NAN
+            } else {
+                f64::INFINITY
+            };
+            let mut k = 0;
+            while k < succ.len() {
+                let t = succ[k].0;
+                let mut w = 0.0;
+                while k < succ.len() && succ[k].0 == t {
+                    w += succ[k].1;
+                    k += 1;
+                }
+                if t == st {
+                    continue;
+                }
+                mass += w;
+                if range.contains(&t) && m.terminal(t).is_none() {
+                    self.to.push((t - range.start) as u32);
+                    self.w.push(w);
+                } else {
+                    r_lo += w * lo[t];
+                    r_hi += w * hi[t];
+                    if uni == f64::INFINITY {
+                        uni = hi[t];
+                    } else if uni != hi[t] {
+                        uni = f64::NAN;
+                    }
+                }
+            }
+            self.m.push(mass);
+            self.r_lo.push(r_lo);
+            self.r_hi.push(r_hi);
+            self.terms.push(terms);
+            self.uni_hi.push(uni);
+            self.ent.push(self.to.len() as u32);
+        }
+    }
+
+    /// Action j summed against the values `v` of the block (local indices), its constant part
+    /// from `r_const`; `uniform` when every successor other than the state has value `own`.
+    fn act(&self, j: usize, v: &[f64], r_const: &[f64], own: f64) -> Act {
+        let (a, b) = (self.ent[j] as usize, self.ent[j + 1] as usize);
+        let mut r = r_const[j];
+        let mut uniform = self.uni_hi[j] == f64::INFINITY || self.uni_hi[j] == own;
+        for (&t, &w) in self.to[a..b].iter().zip(&self.w[a..b]) {
+            let x = v[t as usize];
+            r += w * x;
+            uniform &= x == own;
+        }
+        Act {
+            r,
+            m: self.m[j],
+            p: 0.0,
+            terms: self.terms[j],
+            uniform,
+        }
+    }
+
+    fn state_acts(&self, i: usize) -> Range<usize> {
+        self.acts[i] as usize..self.acts[i + 1] as usize
+    }
 }
 
 /// Per-state scratch of the factorized model: its successor lists and a cache of the car ×
@@ -650,6 +812,42 @@ impl Bellman for Model {
                 act.uniform &= cell.uniform;
             }
             out.push(act);
+        }
+    }
+
+    /// The products of [`Bellman::acts`]: ego weight × (car weight × pedestrian weight).
+    fn transitions(&self, st: usize, ws: &mut ModelScratch, out: &mut Transitions) {
+        let sc = &mut ws.sc;
+        self.successors(st, sc);
+        let g = &self.grid;
+        out.clear();
+        let n_out = sc.car_split.len() - 1;
+        for a in 0..4 {
+            let mask = (sc.swept >> (3 * a)) & 0b111;
+            let (mut collided, mut terms) = (0.0, 0u32);
+            for &(e, we) in &sc.ego[a] {
+                let base = e * g.n_car;
+                for k in 0..n_out {
+                    let outcome = &sc.car[sc.car_split[k]..sc.car_split[k + 1]];
+                    if mask & (1 << k) != 0 {
+                        let pm: f64 = sc.ped_of(a).iter().map(|x| x.1).sum();
+                        for &(_, wc) in outcome {
+                            collided += we * (wc * pm);
+                            terms += 1;
+                        }
+                        continue;
+                    }
+                    for &(cc, wc) in outcome {
+                        let row = (base + cc) * g.n_ped;
+                        for &(p, wp) in sc.ped_of(a) {
+                            out.succ.push((row + p, we * (wc * wp)));
+                            terms += 1;
+                        }
+                    }
+                }
+                terms += 2;
+            }
+            out.end_action(collided, terms);
         }
     }
 

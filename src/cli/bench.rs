@@ -8,7 +8,8 @@ use clap::{Args, Subcommand};
 
 use safeturn::belief::UpdaterKind;
 use safeturn::bench::{
-    self, DecisionReport, MirrorReport, NetworkReport, SensorReport, SumoReport, UpdaterReport,
+    self, CheckReport, DecisionReport, MirrorReport, NetworkReport, SensorReport, SumoReport,
+    UpdaterReport,
 };
 use safeturn::error::Result;
 use safeturn::params::Params;
@@ -39,6 +40,9 @@ pub enum BenchCommand {
     Updater(UpdaterCmd),
     /// Sensor cost per call on a crowded scene (10 cars, 10 pedestrians, two buildings).
     Sensor(SensorCmd),
+    /// The model checker: one build of the P_S table in memory (nothing cached), its wall
+    /// and CPU time, peak memory, sweeps and certified gap.
+    Check(CheckCmd),
 }
 
 impl BenchCmd {
@@ -50,6 +54,7 @@ impl BenchCmd {
             BenchCommand::Sumo(c) => c.run(params),
             BenchCommand::Updater(c) => c.run(params),
             BenchCommand::Sensor(c) => c.run(params),
+            BenchCommand::Check(c) => c.run(params),
         }
     }
 }
@@ -90,6 +95,50 @@ impl DecisionCmd {
         print_decision(&r);
         write_json(self.json.as_deref(), &r)
     }
+}
+
+/// The options of `bench check`.
+#[derive(Args)]
+pub struct CheckCmd {
+    /// Also write the report as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub map: MapArgs,
+    #[command(flatten)]
+    pub table: TableArgs,
+}
+impl CheckCmd {
+    /// Builds the table once and prints the figures.
+    pub fn run(self, params: &Params) -> Result<()> {
+        let map = self.map.load(params)?;
+        let r = bench::check(&map, params, &self.table.checker()?)?;
+        print_check(&r);
+        write_json(self.json.as_deref(), &r)
+    }
+}
+
+fn print_check(r: &CheckReport) {
+    let s = &r.stats;
+    let opt = |x: Option<f64>, unit: &str| x.map_or("n/a".into(), |x| format!("{x:.1} {unit}"));
+    println!(
+        "model checker, {} states on {} thread(s): {:.1} s wall ({:.1} s model, {:.1} s solve), CPU {}, peak RSS {}",
+        s.states,
+        r.threads,
+        r.wall_s,
+        s.model_s,
+        s.solve_s,
+        opt(r.cpu_s, "s"),
+        opt(r.peak_rss_mib, "MiB")
+    );
+    println!(
+        "  {} lower + {} upper sweeps, {} end components ({} states), certified gap {:.2e}",
+        s.sweeps,
+        s.verify_sweeps,
+        s.ecs,
+        s.ec_states,
+        s.gap.unwrap_or(f64::NAN)
+    );
 }
 
 /// The options of `bench mirror`.
