@@ -12,7 +12,7 @@ fn main() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cache");
     let (t, _) =
         PsTable::load_or_build(&dir, &map, &params, &CheckerParams::default(), false).unwrap();
-    let samples = validate(&map, &params, &t, 600, 20, 3000, 7).unwrap();
+    let samples = validate(&map, &params, &t, 1000, 20, 3000, 7).unwrap();
     for s in samples
         .iter()
         .filter(|s| s.predicted > 0.999 && s.successes < s.episodes)
