@@ -372,6 +372,16 @@ impl Default for Safety {
 pub const FLAT: f64 = 1e-4;
 
 impl Safety {
+    /// The worse of two evaluations, action by action (two observations of one state).
+    pub fn worst(&self, other: &Safety) -> Safety {
+        let min = |a: &[f64; 4], b: &[f64; 4]| std::array::from_fn(|i| a[i].min(b[i]));
+        Safety {
+            ps: min(&self.ps, &other.ps),
+            decisive: min(&self.decisive, &other.decisive),
+            nominal: min(&self.nominal, &other.nominal),
+        }
+    }
+
     /// Folds one pair's P_S (at its worst over the noise margin, and nominal) into the mins.
     pub fn fold(&mut self, worst: &[f64], nominal: &[f64]) {
         let (lo, hi) = worst

@@ -215,6 +215,37 @@ fn advance_pedestrian(map: &Map, p: Pedestrian, t: f64) -> Pedestrian {
     }
 }
 
+/// A standing ego's second look: the masked policies keep the belief of the previous step
+/// while the ego stands, and a standing ego decides on the worse of its last two
+/// observations ([`crate::checker::Safety::worst`]). The state is the same in both (the ego has
+/// not moved), so this is the shield's worst case over two noisy observations of one scene: a
+/// single frame whose noise makes a car or a pedestrian look clear cannot start the ego.
+#[derive(Debug, Clone, Default)]
+pub struct SecondLook {
+    prev: Option<Belief>,
+}
+
+impl SecondLook {
+    pub fn reset(&mut self) {
+        self.prev = None;
+    }
+
+    /// The previous step's belief, when the ego stood there and stands now at the same place
+    /// (taken out: [`SecondLook::record`] puts this step's in its place).
+    pub fn take_previous(&mut self, belief: &Belief) -> Option<Belief> {
+        let now = &belief.most_likely().ego;
+        self.prev.take().filter(|p| {
+            let then = &p.most_likely().ego;
+            now.speed == 0.0 && then.speed == 0.0 && then.s == now.s
+        })
+    }
+
+    /// Records this step's belief (as the shield sees it); called every step.
+    pub fn record(&mut self, belief: &Belief) {
+        self.prev = (belief.most_likely().ego.speed == 0.0).then(|| belief.clone());
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -262,5 +293,24 @@ mod tests {
         assert_eq!(r.ego_hold_times(params.dt)[c1], 0.0);
         r.reset();
         assert!(r.ego_hold_times(params.dt).is_empty());
+    }
+
+    #[test]
+    fn a_standing_ego_looks_twice_a_moving_one_once() {
+        let map = Map::load_default().unwrap();
+        let s = map.ego().stop_line_s;
+        let mut look = SecondLook::default();
+        assert!(look.take_previous(&belief_with_ego(&map, s, 0.0)).is_none());
+        look.record(&belief_with_ego(&map, s, 0.0));
+        assert!(look.take_previous(&belief_with_ego(&map, s, 0.0)).is_some());
+        // Taken: the next step has only what is recorded then.
+        assert!(look.take_previous(&belief_with_ego(&map, s, 0.0)).is_none());
+        look.record(&belief_with_ego(&map, s, 0.0));
+        assert!(
+            look.take_previous(&belief_with_ego(&map, s + 0.1, 0.0))
+                .is_none()
+        );
+        look.record(&belief_with_ego(&map, s, 2.0));
+        assert!(look.take_previous(&belief_with_ego(&map, s, 0.0)).is_none());
     }
 }

@@ -12,7 +12,7 @@
 
 use std::sync::Arc;
 
-use super::recall::Recall;
+use super::recall::{Recall, SecondLook};
 use super::{Hold, HoldMode, Policy};
 use crate::belief::{Belief, Qmdp};
 use crate::checker::shield::{Shield, ShieldKind};
@@ -87,6 +87,7 @@ pub struct DecomposedQ {
     hold_mode: HoldMode,
     /// The masked policy's memory of road users just missed (`None` for plain RL).
     recall: Option<Recall>,
+    second_look: SecondLook,
 }
 
 impl DecomposedQ {
@@ -101,6 +102,7 @@ impl DecomposedQ {
             qmdp: Qmdp::default(),
             shield: Some(Shield::new(shield, threshold)),
             recall: Some(Recall::new(steps)),
+            second_look: SecondLook::default(),
         }
     }
 
@@ -113,6 +115,7 @@ impl DecomposedQ {
             qmdp: Qmdp::default(),
             shield: None,
             recall: None,
+            second_look: SecondLook::default(),
         }
     }
 
@@ -184,7 +187,21 @@ impl DecomposedQ {
         map: &Map,
         belief: &Belief,
     ) -> (usize, [f32; 4], [f64; 4], [bool; 4]) {
-        let (q, safety) = self.values(map, belief);
+        self.decide_looked(map, belief, None)
+    }
+
+    /// [`DecomposedQ::decide_belief`] with the shield at its worst over `belief` and the
+    /// previous step's (a standing ego's second look, [`SecondLook`]).
+    pub fn decide_looked(
+        &mut self,
+        map: &Map,
+        belief: &Belief,
+        previous: Option<&Belief>,
+    ) -> (usize, [f32; 4], [f64; 4], [bool; 4]) {
+        let (q, mut safety) = self.values(map, belief);
+        if let (Some(p), Some(t)) = (previous, &self.table) {
+            safety = safety.worst(&t.safety_belief(map, p, self.qmdp));
+        }
         let ps = safety.ps;
         let mask = match &mut self.shield {
             Some(s) => s.allowed_lex(&safety),
@@ -214,26 +231,31 @@ impl Policy for DecomposedQ {
         if let Some(r) = &mut self.recall {
             r.reset();
         }
+        self.second_look.reset();
         self.hold.reset();
     }
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
-        if let Some(r) = &mut self.recall {
+        // What the masked policy's shield sees: the belief with the road users just missed.
+        let recalled = self.recall.as_mut().and_then(|r| {
             r.update(map, params, belief);
-            if let Some(a) = r.warm_up_action(params, belief) {
-                return a;
-            }
+            r.augment(map, params.dt, belief)
+        });
+        let seen = recalled.as_ref().unwrap_or(belief);
+        let masked = self.recall.is_some();
+        if let Some(a) = self
+            .recall
+            .as_ref()
+            .and_then(|r| r.warm_up_action(params, belief))
+        {
+            self.second_look.record(seen);
+            return a;
         }
         let mut hold = self.hold;
-        let mut recalled = None;
         if let (Some(a), HoldMode::Interruptible, Some(table)) =
             (hold.held(), self.hold_mode, &self.table)
         {
-            let b = self
-                .recall
-                .as_ref()
-                .and_then(|r| r.augment(map, params.dt, belief));
-            let safety = table.safety_belief(map, b.as_ref().unwrap_or(belief), self.qmdp);
+            let safety = table.safety_belief(map, seen, self.qmdp);
             let bad = self
                 .shield
                 .as_mut()
@@ -241,17 +263,13 @@ impl Policy for DecomposedQ {
             if hold.strike(bad, super::INTERRUPT_STRIKES) {
                 hold.interrupt();
             }
-            recalled = Some(b);
         }
-        let a = hold.next(|| {
-            let b = recalled.unwrap_or_else(|| {
-                self.recall
-                    .as_ref()
-                    .and_then(|r| r.augment(map, params.dt, belief))
-            });
-            self.decide_belief(map, b.as_ref().unwrap_or(belief)).0
-        });
+        let previous = self.second_look.take_previous(seen);
+        let a = hold.next(|| self.decide_looked(map, seen, previous.as_ref()).0);
         self.hold = hold;
+        if masked {
+            self.second_look.record(seen);
+        }
         a
     }
 

@@ -3,7 +3,7 @@
 //! hypotheses, then the min over the decomposed scenes: `PsTable::ps_belief`); decisions are
 //! held for the table's model step.
 
-use super::recall::Recall;
+use super::recall::{Recall, SecondLook};
 use super::{Hold, HoldMode, Policy, RuleBased};
 use crate::belief::{Belief, Qmdp};
 use crate::checker::shield::{Shield, ShieldKind};
@@ -18,6 +18,7 @@ pub struct SafeRuleBased {
     hold: Hold,
     hold_mode: HoldMode,
     recall: Recall,
+    second_look: SecondLook,
     rule: RuleBased,
 }
 
@@ -28,6 +29,7 @@ impl SafeRuleBased {
             hold: Hold::new(Hold::of_table(&table)),
             hold_mode: HoldMode::default(),
             recall: Recall::new(Hold::of_table(&table)),
+            second_look: SecondLook::default(),
             table,
             qmdp,
             shield: Shield::new(shield, threshold),
@@ -53,8 +55,23 @@ impl SafeRuleBased {
         params: &Params,
         belief: &Belief,
     ) -> (usize, [f64; 4], [bool; 4]) {
+        self.decide_looked(map, params, belief, None)
+    }
+
+    /// [`SafeRuleBased::decide`] with the shield at its worst over `belief` and the previous
+    /// step's (a standing ego's second look, [`SecondLook`]).
+    pub fn decide_looked(
+        &mut self,
+        map: &Map,
+        params: &Params,
+        belief: &Belief,
+        previous: Option<&Belief>,
+    ) -> (usize, [f64; 4], [bool; 4]) {
         let a = self.rule.act(map, params, belief);
-        let safety = self.table.safety_belief(map, belief, self.qmdp);
+        let mut safety = self.table.safety_belief(map, belief, self.qmdp);
+        if let Some(p) = previous {
+            safety = safety.worst(&self.table.safety_belief(map, p, self.qmdp));
+        }
         let ps = safety.ps;
         let allowed = self.shield.allowed_lex(&safety);
         let chosen = if allowed[a] {
@@ -76,31 +93,29 @@ impl Policy for SafeRuleBased {
         self.shield.reset();
         self.hold.reset();
         self.recall.reset();
+        self.second_look.reset();
     }
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
         self.recall.update(map, params, belief);
+        let recalled = self.recall.augment(map, params.dt, belief);
+        let seen = recalled.as_ref().unwrap_or(belief);
         if let Some(a) = self.recall.warm_up_action(params, belief) {
+            self.second_look.record(seen);
             return a;
         }
         let mut hold = self.hold;
-        let mut recalled = None;
         if let (Some(a), HoldMode::Interruptible) = (hold.held(), self.hold_mode) {
-            let b = self.recall.augment(map, params.dt, belief);
-            let safety = self
-                .table
-                .safety_belief(map, b.as_ref().unwrap_or(belief), self.qmdp);
+            let safety = self.table.safety_belief(map, seen, self.qmdp);
             let bad = !self.shield.allowed_lex(&safety)[a];
             if hold.strike(bad, super::INTERRUPT_STRIKES) {
                 hold.interrupt();
             }
-            recalled = Some(b);
         }
-        let a = hold.next(|| {
-            let b = recalled.unwrap_or_else(|| self.recall.augment(map, params.dt, belief));
-            self.decide(map, params, b.as_ref().unwrap_or(belief)).0
-        });
+        let previous = self.second_look.take_previous(seen);
+        let a = hold.next(|| self.decide_looked(map, params, seen, previous.as_ref()).0);
         self.hold = hold;
+        self.second_look.record(seen);
         a
     }
 
