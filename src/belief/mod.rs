@@ -224,9 +224,16 @@ impl Belief {
     /// [`PED_MARGIN_SIGMAS`] σ of the sensor's position noise at pedestrian `p`'s range from
     /// the ego's front: how far along its crossing it may truly be from where the belief puts
     /// it, either way (0 for a belief that carries its uncertainty in its hypotheses, or a
-    /// perfect sensor).
+    /// perfect sensor); [`RECALLED_PED_MARGIN_SIGMAS`] σ for a pedestrian not detected at this
+    /// step (one the recall put back from an earlier observation).
     pub fn ped_margin(&self, map: &Map, p: &Pedestrian) -> f64 {
-        self.noise_margin(map, p.pos)
+        let m = self.noise_margin(map, p.pos);
+        let recalled = self.pedestrians.iter().any(|t| t.id == p.id && !t.observed);
+        if recalled {
+            m * RECALLED_PED_MARGIN_SIGMAS / PED_MARGIN_SIGMAS
+        } else {
+            m
+        }
     }
 
     /// [`PED_MARGIN_SIGMAS`] σ of the sensor's position noise at `pos`'s range from the ego's
@@ -448,6 +455,14 @@ impl Belief {
 /// bounded from the time the ego has held its crossing ([`Belief::shield_pedestrian`]): both
 /// worlds walk at exactly 1 m/s on the road (SUMO with dawdling 0), less 10 %.
 pub const PAST_KERB_MIN_SPEED: f64 = 0.9;
+
+/// Standard deviations of the noise interval of a pedestrian not detected at the decision step
+/// ([`Belief::ped_margin`]). A detected pedestrian's 2 σ interval is checked against two
+/// observations when the ego stands ([`crate::policy::recall::SecondLook`]): both must err
+/// beyond it on the same side, about 5e-4. A recalled one rests on a single observation, which
+/// errs beyond 3 σ on one side with 1.3e-3 (mirror e, seed 20261222, episode 2243: 3 σ off,
+/// then missed twice).
+pub const RECALLED_PED_MARGIN_SIGMAS: f64 = 3.0;
 
 /// A track as QMDP averages it: the probability that it is present and the hypotheses to
 /// average over (never empty).
