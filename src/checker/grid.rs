@@ -186,6 +186,12 @@ impl Resolution {
         registration_nodes: true,
         ..Resolution::PAPER
     };
+    /// [`Resolution::PAPER`] with 1 m position steps for the ego and the cars (3.1× the
+    /// states; docs/checker.md, "A standing ego's second look": fewer waits in e).
+    pub const FINE: Resolution = Resolution {
+        pos: 1.0,
+        ..Resolution::PAPER
+    };
     /// A coarse grid for tests and quick looks.
     pub const COARSE: Resolution = Resolution {
         pos: 4.0,
@@ -203,7 +209,7 @@ impl Resolution {
         registration_nodes: false,
     };
 
-    pub const NAMES: &'static str = "paper, paper-registration, coarse, tiny";
+    pub const NAMES: &'static str = "paper, paper-registration, fine, coarse, tiny";
 
     /// The resolution of a name (`--resolution`).
     pub fn parse(name: &str) -> crate::error::Result<Resolution> {
@@ -211,6 +217,7 @@ impl Resolution {
             "paper" => Resolution::PAPER,
             "paper-registration" => Resolution::PAPER_REGISTRATION,
             "coarse" => Resolution::COARSE,
+            "fine" => Resolution::FINE,
             "tiny" => Resolution::TINY,
             other => {
                 return Err(crate::error::Error::InvalidArgument(format!(
