@@ -16,7 +16,8 @@
 //!
 //! **The mask** is the masked policies' shield ([`Shield`], budget by default) on P_S of the
 //! belief (QMDP over its hypotheses, min over the decomposed scenes: [`PsTable::ps_belief`]),
-//! with the road users missed since the last decision recalled ([`Recall`]), as
+//! with the road users missed since the last decision recalled ([`Recall`]) and, for a
+//! standing ego, at its worst with the previous step's belief ([`SecondLook`]), as
 //! `policy::SafeRuleBased` computes it; the episode's first decision allows only waiting (the
 //! masked policies' first model step, [`Recall::warm`]). It is advisory: any action is
 //! executed, the chosen one is charged to the shield's risk budget, and
@@ -35,7 +36,7 @@ use crate::error::{Error, Result};
 use crate::eval;
 use crate::map::Map;
 use crate::params::Params;
-use crate::policy::recall::Recall;
+use crate::policy::recall::{Recall, SecondLook};
 use crate::policy::{Hold, Policy, PolicyContext, PolicyKind};
 use crate::rl::features::{N_FEATURES, features};
 use crate::rl::model::QNet;
@@ -297,6 +298,10 @@ pub struct IntersectionEnv<W: World> {
     qmdp: Qmdp,
     shield: Shield,
     recall: Recall,
+    /// A standing ego's second look ([`SecondLook`]), and the previous step's belief it gave
+    /// for a decision at this step.
+    second_look: SecondLook,
+    previous: Option<Belief>,
     /// Whether the current decision is the masked policies' first model step ([`Recall::warm`]).
     warming_up: bool,
     decision_steps: u32,
@@ -334,6 +339,8 @@ impl<W: World> IntersectionEnv<W> {
             qmdp: spec.qmdp,
             shield: Shield::new(spec.shield, spec.table.meta.checker.threshold),
             recall: Recall::new(spec.decision_steps),
+            second_look: SecondLook::default(),
+            previous: None,
             warming_up: false,
             decision_steps: spec.decision_steps,
             observation: spec.observation,
@@ -401,6 +408,8 @@ impl<W: World> IntersectionEnv<W> {
         }
         self.shield.reset();
         self.recall.reset();
+        self.second_look.reset();
+        self.previous = None;
         self.mask_violated = false;
         self.done = false;
         self.episode_seed = Some(episode_seed);
@@ -417,6 +426,12 @@ impl<W: World> IntersectionEnv<W> {
         eval::perceive(&self.world, &mut self.sensor, self.updater.as_mut());
         let belief = self.updater.belief();
         self.recall.update(&self.map, &self.params, belief);
+        // As the masked policies do every step: the previous step's belief for a decision
+        // now, and this step's kept for the next.
+        let recalled = self.recall.augment(&self.map, self.params.dt, belief);
+        let seen = recalled.as_ref().unwrap_or(belief);
+        self.previous = self.second_look.take_previous(seen);
+        self.second_look.record(seen);
         self.reference_action = self
             .reference
             .as_mut()
@@ -428,7 +443,10 @@ impl<W: World> IntersectionEnv<W> {
         let belief = self.updater.belief();
         let recalled = self.recall.augment(&self.map, self.params.dt, belief);
         let b = recalled.as_ref().unwrap_or(belief);
-        let safety = self.table.safety_belief(&self.map, b, self.qmdp);
+        let mut safety = self.table.safety_belief(&self.map, b, self.qmdp);
+        if let Some(p) = &self.previous {
+            safety = safety.worst(&self.table.safety_belief(&self.map, p, self.qmdp));
+        }
         self.ps = safety.ps;
         let warm_up = self.recall.warm_up_action(&self.params, belief);
         self.warming_up = warm_up.is_some();
