@@ -428,7 +428,10 @@ impl<W: World> IntersectionEnv<W> {
         self.recall.update(&self.map, &self.params, belief);
         // As the masked policies do every step: the previous step's belief for a decision
         // now, and this step's kept for the next.
-        let recalled = self.recall.augment(&self.map, self.params.dt, belief);
+        let standing = belief.most_likely().ego.speed == 0.0;
+        let recalled = standing
+            .then(|| self.recall.augment(&self.map, self.params.dt, belief))
+            .flatten();
         let seen = recalled.as_ref().unwrap_or(belief);
         self.previous = self.second_look.take_previous(seen);
         self.second_look.record(seen);

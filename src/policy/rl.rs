@@ -236,10 +236,14 @@ impl Policy for DecomposedQ {
     }
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
-        // What the masked policy's shield sees: the belief with the road users just missed.
+        // What the masked policy's shield sees: the belief with the road users just missed,
+        // needed at a decision, for a held action's check, and for a standing ego's second look.
+        let needed = self.hold.held().is_none()
+            || self.hold_mode == HoldMode::Interruptible
+            || belief.most_likely().ego.speed == 0.0;
         let recalled = self.recall.as_mut().and_then(|r| {
             r.update(map, params, belief);
-            r.augment(map, params.dt, belief)
+            needed.then(|| r.augment(map, params.dt, belief)).flatten()
         });
         let seen = recalled.as_ref().unwrap_or(belief);
         let masked = self.recall.is_some();

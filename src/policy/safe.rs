@@ -98,7 +98,13 @@ impl Policy for SafeRuleBased {
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
         self.recall.update(map, params, belief);
-        let recalled = self.recall.augment(map, params.dt, belief);
+        // Needed at a decision, for a held action's check, and for a standing ego's second look.
+        let needed = self.hold.held().is_none()
+            || self.hold_mode == HoldMode::Interruptible
+            || belief.most_likely().ego.speed == 0.0;
+        let recalled = needed
+            .then(|| self.recall.augment(map, params.dt, belief))
+            .flatten();
         let seen = recalled.as_ref().unwrap_or(belief);
         if let Some(a) = self.recall.warm_up_action(params, belief) {
             self.second_look.record(seen);
