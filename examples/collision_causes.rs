@@ -150,7 +150,12 @@ fn main() -> safeturn::Result<()> {
     let params = Params::default();
     let map = Arc::new(Map::load_default()?);
     // PED_BIRTH=p: the table built with that pedestrian appearance probability per model step.
-    let mut checker = CheckerParams::default();
+    let mut checker = CheckerParams {
+        res: safeturn::checker::Resolution::parse(
+            &std::env::var("RESOLUTION").unwrap_or_else(|_| "paper".into()),
+        )?,
+        ..CheckerParams::default()
+    };
     if let Some(p) = std::env::var("PED_BIRTH").ok().and_then(|v| v.parse().ok()) {
         checker.ped_birth = p;
     }

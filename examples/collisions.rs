@@ -4,7 +4,7 @@
 //!
 //! cargo run --release --example collisions [scenario] [policy] [updater] [episodes] [shown]
 //! (SHOW_STEPS=N: how many steps are shown before each collision; QMDP=presence|threshold;
-//! SEED=N; EPISODE=K; SHIELD=budget|threshold; HOLD=interruptible|fixed; OUTCOME=timeout shows timeouts instead. "safe" is the λ-threshold set, for reference.)
+//! SEED=N; EPISODE=K; RESOLUTION=name; SHIELD=budget|threshold; HOLD=interruptible|fixed; OUTCOME=timeout shows timeouts instead. "safe" is the λ-threshold set, for reference.)
 
 use std::sync::Arc;
 
@@ -43,7 +43,12 @@ fn main() -> safeturn::Result<()> {
             &root.join("cache"),
             &map,
             &params,
-            &CheckerParams::default(),
+            &CheckerParams {
+                res: safeturn::checker::Resolution::parse(
+                    &std::env::var("RESOLUTION").unwrap_or_else(|_| "paper".into()),
+                )?,
+                ..CheckerParams::default()
+            },
             true,
         )?
         .0,
@@ -75,6 +80,9 @@ fn main() -> safeturn::Result<()> {
         }
         let seed = safeturn::seed::episode_seed(eval_seed, sc.name, ep);
         let mut log: Vec<String> = Vec::new();
+        let mut recall = safeturn::policy::recall::Recall::new(
+            table.meta.checker.steps_per_model_step(params.dt),
+        );
         let ctl = Controller {
             sensor: &mut sensor,
             updater: upd.as_mut(),
@@ -82,7 +90,10 @@ fn main() -> safeturn::Result<()> {
         };
         let (outcome, steps) = run_episode(&mut w, ctl, &params, seed, |v| {
             let rule = RuleBased.act(&map, &params, v.belief);
-            let ps = table.ps_belief(&map, v.belief, qmdp);
+            // The shield's view: the belief with the recall's road users and holds.
+            recall.update(&map, &params, v.belief);
+            let augmented = recall.augment(&map, params.dt, v.belief);
+            let ps = table.ps_belief(&map, augmented.as_ref().unwrap_or(v.belief), qmdp);
             let mask = safe_actions(&ps, table.meta.checker.threshold); // λ-set, for reference
             let cars: Vec<String> = v
                 .truth

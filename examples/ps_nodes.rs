@@ -18,7 +18,18 @@ fn main() -> safeturn::Result<()> {
     let map = Arc::new(Map::load_default()?);
     let params = Params::default();
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cache");
-    let (t, _) = PsTable::load_or_build(&dir, &map, &params, &CheckerParams::default(), true)?;
+    let (t, _) = PsTable::load_or_build(
+        &dir,
+        &map,
+        &params,
+        &CheckerParams {
+            res: safeturn::checker::Resolution::parse(
+                &std::env::var("RESOLUTION").unwrap_or_else(|_| "paper".into()),
+            )?,
+            ..CheckerParams::default()
+        },
+        true,
+    )?;
     let g = &t.grid;
     let mut ego_w = Vec::new();
     g.ego_weights(num(0), num(1), &mut ego_w);

@@ -532,6 +532,90 @@ pub fn ego_holds_kerb(map: &Map, params: &Params, ego: &crate::scene::EgoState, 
     holds_kerb(map, params, &VehicleView::ego(map, ego), k, &mut None)
 }
 
+/// The vehicles other than the ego that stand or drive on each crossing, and so hold its kerb
+/// pedestrians ([`kerb_wait`]), by id: the scene decomposition pairs a pedestrian they hold
+/// only with them ([`KerbHolds::held`]). Paired with any other car, or none, it would be a
+/// pedestrian free to step out, which it is not while they stay; the pair with its holder
+/// models how long they stay (docs/checker.md, "Held pedestrians"). Only a vehicle on the
+/// crossing counts, by `margin(vehicle)` metres at either end (the sensor's noise): one that
+/// holds the pedestrians by approaching can brake and release them at any step.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct KerbHolds {
+    by_crossing: Vec<Vec<EntityId>>,
+    /// The pedestrians held at their kerb, with their crossing.
+    held: Vec<(EntityId, usize)>,
+}
+
+impl KerbHolds {
+    /// The holders of `idx`'s scene; no pedestrian is marked held yet ([`KerbHolds::with_held`]).
+    pub fn new(map: &Map, idx: &SceneIndex, margin: impl Fn(&VehicleView) -> f64) -> Self {
+        let by_crossing = (0..map.crossings.len())
+            .map(|k| {
+                idx.vehicles
+                    .iter()
+                    .filter(|o| o.agent != Agent::Ego)
+                    .filter(|o| {
+                        let m = margin(o);
+                        !o.routes.is_empty()
+                            && o.routes.iter().all(|r| {
+                                map.routes[r.route]
+                                    .crossings
+                                    .iter()
+                                    .find(|rc| rc.crossing == k)
+                                    .is_some_and(|rc| {
+                                        let (front, rear) =
+                                            (r.s + o.length / 2.0, r.s - o.length / 2.0);
+                                        front - m > rc.s - rc.half_extent + ON_CROSSING_TOLERANCE
+                                            && rear + m < rc.s + rc.half_extent
+                                    })
+                            })
+                    })
+                    .filter_map(|o| o.id)
+                    .collect()
+            })
+            .collect();
+        KerbHolds {
+            by_crossing,
+            held: Vec::new(),
+        }
+    }
+
+    /// The holders of a scene known exactly, its pedestrians before their kerb point held.
+    pub fn of_scene(map: &Map, scene: &Scene, idx: &SceneIndex) -> Self {
+        let holds = KerbHolds::new(map, idx, |_| 0.0);
+        let held = scene
+            .pedestrians
+            .iter()
+            .filter_map(|p| {
+                let k = p.on?.crossing;
+                (holds.crossing_held(k) && !past_kerb(map, p)).then_some((p.id, k))
+            })
+            .collect();
+        holds.with_held(held)
+    }
+
+    /// Marks pedestrians (id, crossing) as held at their kerb.
+    pub fn with_held(mut self, held: Vec<(EntityId, usize)>) -> Self {
+        self.held = held;
+        self
+    }
+
+    /// Whether a vehicle holds crossing `k`.
+    pub fn crossing_held(&self, k: usize) -> bool {
+        self.by_crossing.get(k).is_some_and(|h| !h.is_empty())
+    }
+
+    /// The crossing at whose kerb pedestrian `id` is held.
+    pub fn held(&self, id: EntityId) -> Option<usize> {
+        self.held.iter().find(|h| h.0 == id).map(|h| h.1)
+    }
+
+    /// Whether car `id` is among crossing `k`'s holders.
+    pub fn holds(&self, k: usize, id: EntityId) -> bool {
+        self.by_crossing.get(k).is_some_and(|h| h.contains(&id))
+    }
+}
+
 /// Whether vehicle `o` holds crossing `k`'s kerb pedestrians for [`kerb_wait`]; `area` caches
 /// the crossing's walking area, built only when needed.
 fn holds_kerb(

@@ -74,6 +74,8 @@ pub struct Belief {
     ped_sigma: (f64, f64),
     /// Per crossing, how long (s) the ego has held its kerb pedestrians (empty: unknown).
     ego_holds: Vec<f64>,
+    /// Per crossing, how long (s) cars standing on it have held them (empty: unknown).
+    car_holds: Vec<f64>,
 }
 
 fn mean_heading(hs: impl Iterator<Item = f64>) -> f64 {
@@ -148,6 +150,7 @@ impl Belief {
             threshold: PRESENCE_THRESHOLD,
             ped_sigma: (0.0, 0.0),
             ego_holds: Vec::new(),
+            car_holds: Vec::new(),
         }
     }
 
@@ -184,6 +187,7 @@ impl Belief {
             threshold,
             ped_sigma: (0.0, 0.0),
             ego_holds: Vec::new(),
+            car_holds: Vec::new(),
         }
     }
 
@@ -221,6 +225,13 @@ impl Belief {
         self
     }
 
+    /// The belief knowing, per crossing, how long (s) cars standing on it over the sensor's
+    /// noise ([`Belief::kerb_holders`]) have held its kerb pedestrians.
+    pub fn with_car_holds(mut self, holds: Vec<f64>) -> Self {
+        self.car_holds = holds;
+        self
+    }
+
     /// [`PED_MARGIN_SIGMAS`] σ of the sensor's position noise at pedestrian `p`'s range from
     /// the ego's front: how far along its crossing it may truly be from where the belief puts
     /// it, either way (0 for a belief that carries its uncertainty in its hypotheses, or a
@@ -245,6 +256,65 @@ impl Belief {
         }
         let d = (pos - crate::sensor::ego_front(map, &self.scene.ego)).norm();
         PED_MARGIN_SIGMAS * (base + per_m * d)
+    }
+
+    /// The cars of the scene indexed by `idx` (this belief's most likely) that stand on a
+    /// crossing over the sensor's noise, and so hold its kerb pedestrians
+    /// ([`crate::behavior::KerbHolds`]); no pedestrian marked held.
+    pub fn kerb_holders(
+        &self,
+        map: &Map,
+        idx: &crate::behavior::SceneIndex,
+    ) -> crate::behavior::KerbHolds {
+        crate::behavior::KerbHolds::new(map, idx, |o| self.noise_margin(map, o.pos))
+    }
+
+    /// [`Belief::kerb_holders`] with the pedestrian tracks held at their kerb: every
+    /// hypothesis on one held crossing and surely before its kerb point
+    /// ([`Belief::surely_before_kerb`]).
+    pub fn kerb_holds(
+        &self,
+        map: &Map,
+        idx: &crate::behavior::SceneIndex,
+    ) -> crate::behavior::KerbHolds {
+        let holds = self.kerb_holders(map, idx);
+        let held = self
+            .pedestrians
+            .iter()
+            .filter_map(|t| {
+                let mut ks = t.hyps.iter().map(|h| {
+                    let p = h.as_ref()?;
+                    let k = p.on?.crossing;
+                    (holds.crossing_held(k) && self.surely_before_kerb(map, p)).then_some(k)
+                });
+                let first = ks.next()??;
+                ks.all(|k| k == Some(first)).then_some((t.id, first))
+            })
+            .collect();
+        holds.with_held(held)
+    }
+
+    /// Whether pedestrian `p` is surely before its kerb point, wherever its noise interval
+    /// ([`Belief::ped_margin`]) puts it: what lies past the kerb point is within the stretch
+    /// that nobody can have reached while the crossing was held (by the ego or by cars:
+    /// [`Belief::with_ego_holds`], [`Belief::with_car_holds`]), walking at least
+    /// [`PAST_KERB_MIN_SPEED`].
+    pub fn surely_before_kerb(&self, map: &Map, p: &Pedestrian) -> bool {
+        let Some(on) = p.on else {
+            return false;
+        };
+        let len = map.crossings[on.crossing].path.length();
+        let prog = |s: f64| if on.dir >= 0.0 { s } else { len - s };
+        let kerb = prog(crate::behavior::kerb_s(map, on.crossing, on.dir));
+        prog(on.s) + self.ped_margin(map, p)
+            <= kerb + PAST_KERB_MIN_SPEED * self.hold_time(on.crossing) + 1e-9
+    }
+
+    /// How long (s) crossing `k`'s kerb pedestrians have surely been held, by the ego or by
+    /// cars on the crossing.
+    fn hold_time(&self, k: usize) -> f64 {
+        let at = |v: &[f64]| v.get(k).copied().unwrap_or(0.0);
+        at(&self.ego_holds).max(at(&self.car_holds))
     }
 
     /// Pedestrian `p` as the shield evaluates it: its nominal position, and the arcs of its
@@ -305,8 +375,10 @@ impl Belief {
         } else if margin == 0.0 {
             spans.push((at, at)); // exact: nothing to rule out
         } else {
-            let held = self.ego_holds.get(on.crossing).copied().unwrap_or(0.0);
-            let gap = (kerb, kerb + PAST_KERB_MIN_SPEED * held);
+            let gap = (
+                kerb,
+                kerb + PAST_KERB_MIN_SPEED * self.hold_time(on.crossing),
+            );
             let (lo, hi) = (at - margin, at + margin);
             if gap.1 <= gap.0 {
                 spans.push((lo, hi));
@@ -396,7 +468,7 @@ impl Belief {
         f: impl FnMut(Option<&Car>, Option<&Pedestrian>) -> [f64; N],
     ) -> [f64; N] {
         let mut out = [f64::INFINITY; N];
-        self.qmdp_pairs(weighting, f, |v| {
+        self.qmdp_pairs(weighting, None, f, |v| {
             for (o, x) in out.iter_mut().zip(v) {
                 *o = o.min(x);
             }
@@ -406,15 +478,24 @@ impl Belief {
 
     /// The values [`Belief::qmdp_min`] takes the min of, one call of `each` per pair (the
     /// scene with no road user first).
+    ///
+    /// A pedestrian held at its kerb by cars of `holds` is paired only with them
+    /// ([`crate::behavior::KerbHolds`]): the pairs with another car, or none, are left out.
     pub fn qmdp_pairs<const N: usize>(
         &self,
         weighting: Qmdp,
+        holds: Option<&crate::behavior::KerbHolds>,
         mut f: impl FnMut(Option<&Car>, Option<&Pedestrian>) -> [f64; N],
         mut each: impl FnMut([f64; N]),
     ) {
         let cars: Vec<Weighed<'_, Car>> = weighed(weighting, &self.cars, self.threshold);
         let peds: Vec<Weighed<'_, Pedestrian>> =
             weighed(weighting, &self.pedestrians, self.threshold);
+        let held: Vec<Option<usize>> = peds
+            .iter()
+            .map(|p| holds.and_then(|h| h.held(p.id)))
+            .collect();
+        let holder = |c: &Weighed<'_, Car>, k: usize| holds.is_some_and(|h| h.holds(k, c.id));
         let absent = f(None, None);
         each(absent);
         // Each track alone (the other entity absent): the mean over its hypotheses.
@@ -426,16 +507,19 @@ impl Belief {
             .iter()
             .map(|p| mean(p.hyps.len(), |k| f(None, p.hyps[k])))
             .collect();
-        for (t, m) in cars
-            .iter()
-            .map(|c| c.presence)
-            .zip(&car_alone)
-            .chain(peds.iter().map(|p| p.presence).zip(&ped_alone))
-        {
-            each(mix(&[(t, *m), (1.0 - t, absent)]));
+        for (c, m) in cars.iter().zip(&car_alone) {
+            each(mix(&[(c.presence, *m), (1.0 - c.presence, absent)]));
+        }
+        for ((p, m), k) in peds.iter().zip(&ped_alone).zip(&held) {
+            if k.is_none() {
+                each(mix(&[(p.presence, *m), (1.0 - p.presence, absent)]));
+            }
         }
         for (c, mc) in cars.iter().zip(&car_alone) {
-            for (p, mp) in peds.iter().zip(&ped_alone) {
+            for ((p, mp), k) in peds.iter().zip(&ped_alone).zip(&held) {
+                if k.is_some_and(|k| !holder(c, k)) {
+                    continue;
+                }
                 let n = c.hyps.len().max(p.hyps.len());
                 // Hypothesis k of each track; a track with fewer repeats them cyclically.
                 let both = mean(n, |k| f(c.hyps[k % c.hyps.len()], p.hyps[k % p.hyps.len()]));
@@ -467,6 +551,7 @@ pub const RECALLED_PED_MARGIN_SIGMAS: f64 = 3.0;
 /// A track as QMDP averages it: the probability that it is present and the hypotheses to
 /// average over (never empty).
 struct Weighed<'a, T> {
+    id: EntityId,
     presence: f64,
     hyps: Vec<Option<&'a T>>,
 }
@@ -479,12 +564,14 @@ fn weighed<T>(weighting: Qmdp, tracks: &[Track<T>], threshold: f64) -> Vec<Weigh
         .iter()
         .filter_map(|t| match weighting {
             Qmdp::Threshold => t.reported(threshold).then(|| Weighed {
+                id: t.id,
                 presence: 1.0,
                 hyps: t.hyps.iter().map(Option::as_ref).collect(),
             }),
             Qmdp::Presence => {
                 let hyps: Vec<Option<&T>> = t.hyps.iter().flatten().map(Some).collect();
                 (t.presence > 0.0 && !hyps.is_empty()).then(|| Weighed {
+                    id: t.id,
                     presence: t.presence.min(1.0),
                     hyps,
                 })

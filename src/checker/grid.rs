@@ -169,6 +169,10 @@ pub struct Resolution {
     /// the default tables; absent from their key when off, so those tables are unchanged.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub registration_nodes: bool,
+    /// The ego's own position step (m) when it differs from the cars' `pos`; absent from the
+    /// table key when unset, so those tables are unchanged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ego_pos: Option<f64>,
 }
 
 impl Resolution {
@@ -180,6 +184,7 @@ impl Resolution {
         ped_pos: 1.0,
         stop_nodes: true,
         registration_nodes: false,
+        ego_pos: None,
     };
     /// [`Resolution::PAPER`] with the pedestrians' registration thresholds as ego nodes.
     pub const PAPER_REGISTRATION: Resolution = Resolution {
@@ -192,6 +197,16 @@ impl Resolution {
         pos: 1.0,
         ..Resolution::PAPER
     };
+    /// [`Resolution::PAPER`] with 1 m position steps for the ego only (docs/checker.md,
+    /// "A finer ego axis").
+    pub const FINE_EGO: Resolution = Resolution {
+        ego_pos: Some(1.0),
+        ..Resolution::PAPER
+    };
+    /// The ego's position step.
+    pub fn ego_step(&self) -> f64 {
+        self.ego_pos.unwrap_or(self.pos)
+    }
     /// A coarse grid for tests and quick looks.
     pub const COARSE: Resolution = Resolution {
         pos: 4.0,
@@ -199,6 +214,7 @@ impl Resolution {
         ped_pos: 2.5,
         stop_nodes: true,
         registration_nodes: false,
+        ego_pos: None,
     };
     /// A very coarse uniform grid, small enough for explicit exports.
     pub const TINY: Resolution = Resolution {
@@ -207,9 +223,10 @@ impl Resolution {
         ped_pos: 5.0,
         stop_nodes: false,
         registration_nodes: false,
+        ego_pos: None,
     };
 
-    pub const NAMES: &'static str = "paper, paper-registration, fine, coarse, tiny";
+    pub const NAMES: &'static str = "paper, paper-registration, fine, fine-ego, coarse, tiny";
 
     /// The resolution of a name (`--resolution`).
     pub fn parse(name: &str) -> crate::error::Result<Resolution> {
@@ -218,6 +235,7 @@ impl Resolution {
             "paper-registration" => Resolution::PAPER_REGISTRATION,
             "coarse" => Resolution::COARSE,
             "fine" => Resolution::FINE,
+            "fine-ego" => Resolution::FINE_EGO,
             "tiny" => Resolution::TINY,
             other => {
                 return Err(crate::error::Error::InvalidArgument(format!(
@@ -342,9 +360,9 @@ impl Grid {
                     ]);
                 }
             }
-            Axis::anchored_with_edges(start, ego.window_exit_s, &anchors, &edges, res.pos)
+            Axis::anchored_with_edges(start, ego.window_exit_s, &anchors, &edges, res.ego_step())
         } else {
-            Axis::covering(start, ego.window_exit_s, res.pos)
+            Axis::covering(start, ego.window_exit_s, res.ego_step())
         };
         let speed = Axis::covering(0.0, speed_limit, res.vel);
         let car_s: Vec<Axis> = map

@@ -248,7 +248,9 @@ impl PsTable {
     }
 
     /// Scene decomposition (paper §III-D): P_S over every (car or absent) × (pedestrian or
-    /// absent) canonical scene, combined with min. Adding an entity never raises it.
+    /// absent) canonical scene, combined with min; a pedestrian held at its kerb by cars is
+    /// paired only with them ([`crate::behavior::KerbHolds`]). Adding a pedestrian, or a car
+    /// that holds none, never raises it.
     pub fn ps_scene(&self, map: &Map, scene: &Scene) -> [f64; 4] {
         self.safety_scene(map, scene).ps
     }
@@ -261,9 +263,16 @@ impl PsTable {
         let peds: Vec<Option<&Pedestrian>> = std::iter::once(None)
             .chain(scene.pedestrians.iter().map(Some))
             .collect();
+        let idx = crate::behavior::SceneIndex::new(map, scene);
+        let holds = crate::behavior::KerbHolds::of_scene(map, scene, &idx);
         let mut out = Safety::default();
         for c in &cars {
             for p in &peds {
+                if let Some(k) = p.and_then(|p| holds.held(p.id))
+                    && !c.is_some_and(|c| holds.holds(k, c.id))
+                {
+                    continue;
+                }
                 let ps = self.ps_pair(map, scene, *c, *p);
                 out.fold(&ps, &ps);
             }
@@ -294,9 +303,11 @@ impl PsTable {
     ) -> Safety {
         let scene = belief.most_likely();
         let idx = crate::behavior::SceneIndex::new(map, scene);
+        let holds = belief.kerb_holds(map, &idx);
         let mut out = Safety::default();
         belief.qmdp_pairs(
             weighting,
+            Some(&holds),
             |c, p| {
                 let (worst, nominal) = self.ps_pair_belief(map, belief, &idx, c, p);
                 let mut v = [0.0; 8];

@@ -39,7 +39,7 @@ impl MapArgs {
 pub struct TableArgs {
     /// Grid of the model checker: paper (2 m, 2 m/s, pedestrians 1 m), paper-registration
     /// (paper with the pedestrians' registration thresholds as ego nodes; docs/checker.md),
-    /// fine (paper with 1 m positions), coarse (4 m, 5 m/s, 2.5 m) or tiny (8 m, 5 m/s, 5 m;
+    /// fine (paper with 1 m positions), fine-ego (paper with 1 m ego positions), coarse (4 m, 5 m/s, 2.5 m) or tiny (8 m, 5 m/s, 5 m;
     /// small enough to export).
     #[arg(long, default_value = "paper")]
     pub resolution: String,

@@ -33,6 +33,9 @@ pub struct Recall {
     /// Per crossing, the consecutive steps up to the last observation in which the ego held
     /// its kerb pedestrians.
     ego_holds: Vec<u32>,
+    /// Per crossing, the consecutive steps up to the last observation in which a car stood on
+    /// it over the sensor's noise ([`Belief::kerb_holders`]).
+    car_holds: Vec<u32>,
 }
 
 impl Recall {
@@ -48,6 +51,7 @@ impl Recall {
         self.pedestrians.clear();
         self.observed = 0;
         self.ego_holds.clear();
+        self.car_holds.clear();
     }
 
     /// Whether the episode's first model step (`horizon` steps) has been observed: from then
@@ -102,15 +106,42 @@ impl Recall {
                 0
             };
         }
+        // A car missed at this step and recalled still stands where it stood.
+        let mut with_recalled = scene.clone();
+        with_recalled
+            .cars
+            .extend(self.recalled_cars(map, params.dt));
+        let holders =
+            belief.kerb_holders(map, &crate::behavior::SceneIndex::new(map, &with_recalled));
+        self.car_holds.resize(map.crossings.len(), 0);
+        for (k, n) in self.car_holds.iter_mut().enumerate() {
+            *n = if holders.crossing_held(k) {
+                n.saturating_add(1)
+            } else {
+                0
+            };
+        }
     }
 
     /// How long (s) the ego has surely held each crossing's kerb pedestrians: the consecutive
     /// steps it held them, less [`HOLD_LATENCY_STEPS`] (a world may apply the hold a step
     /// late), times `dt`.
     pub fn ego_hold_times(&self, dt: f64) -> Vec<f64> {
-        self.ego_holds
+        hold_times(&self.ego_holds, dt)
+    }
+
+    /// [`Recall::ego_hold_times`] for the cars standing on each crossing.
+    pub fn car_hold_times(&self, dt: f64) -> Vec<f64> {
+        hold_times(&self.car_holds, dt)
+    }
+
+    /// The cars recalled and not detected at the last step, advanced to it. Entries of age 0
+    /// are that step's detections, which the belief holds itself.
+    fn recalled_cars(&self, map: &Map, dt: f64) -> Vec<Car> {
+        self.cars
             .iter()
-            .map(|&n| f64::from(n.saturating_sub(HOLD_LATENCY_STEPS)) * dt)
+            .filter(|e| e.1 > 0)
+            .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
             .collect()
     }
 
@@ -119,14 +150,9 @@ impl Recall {
     /// neither (only needed when deciding).
     pub fn augment(&self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
         let holds = self.ego_hold_times(dt);
-        let held = holds.iter().any(|&t| t > 0.0);
-        // Entries of age 0 are this step's detections, which the belief holds itself.
-        let recalled_cars: Vec<Car> = self
-            .cars
-            .iter()
-            .filter(|e| e.1 > 0)
-            .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
-            .collect();
+        let car_holds = self.car_hold_times(dt);
+        let held = holds.iter().chain(&car_holds).any(|&t| t > 0.0);
+        let recalled_cars = self.recalled_cars(map, dt);
         let recalled_peds: Vec<Pedestrian> = self
             .pedestrians
             .iter()
@@ -134,7 +160,12 @@ impl Recall {
             .map(|&(p, age)| advance_pedestrian(map, p, dt * f64::from(age)))
             .collect();
         if recalled_cars.is_empty() && recalled_peds.is_empty() {
-            return held.then(|| belief.clone().with_ego_holds(holds));
+            return held.then(|| {
+                belief
+                    .clone()
+                    .with_ego_holds(holds)
+                    .with_car_holds(car_holds)
+            });
         }
         let scene = belief.most_likely();
         fn certain<T>(id: crate::scene::EntityId, x: T) -> Track<T> {
@@ -160,9 +191,17 @@ impl Recall {
                 belief.threshold(),
             )
             .with_ped_noise(belief.ped_noise())
-            .with_ego_holds(holds),
+            .with_ego_holds(holds)
+            .with_car_holds(car_holds),
         )
     }
+}
+
+fn hold_times(steps: &[u32], dt: f64) -> Vec<f64> {
+    steps
+        .iter()
+        .map(|&n| f64::from(n.saturating_sub(HOLD_LATENCY_STEPS)) * dt)
+        .collect()
 }
 
 /// Steps by which a world may apply the ego's hold on the kerb pedestrians late (the SUMO

@@ -155,8 +155,10 @@ impl DecomposedQ {
             .table
             .as_ref()
             .map(|_| crate::behavior::SceneIndex::new(map, scene));
+        let holds = idx.as_ref().map(|idx| belief.kerb_holds(map, idx));
         belief.qmdp_pairs(
             self.qmdp,
+            holds.as_ref(),
             |c, p| {
                 let qa = self.net.q(&features(map, ego, c, p));
                 let (worst, nominal) = match (&self.table, &idx) {
