@@ -178,7 +178,7 @@ fn mask_wall_column(text: &str) -> String {
     out
 }
 
-/// Masks every number and the spaces before it (benchmarks: only the text of the lines is
+/// Masks every number, its sign and the spaces before it (benchmarks: only the text of the lines is
 /// stable, the numbers and so the widths of their columns are not).
 fn mask_numbers(text: &str) -> String {
     let mut out = String::new();
@@ -186,6 +186,10 @@ fn mask_numbers(text: &str) -> String {
     for c in text.chars() {
         if c.is_ascii_digit() || (in_num && c == '.') {
             if !in_num {
+                // A sign belongs to the number (an overhead measured below zero under load).
+                if out.ends_with(" -") {
+                    out.pop();
+                }
                 if out.ends_with(' ') {
                     out.truncate(out.trim_end_matches(' ').len());
                     out.push(' ');

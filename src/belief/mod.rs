@@ -321,10 +321,11 @@ impl Belief {
     /// crossing (lo, hi, in path arc length) where it may truly be, over which the shield
     /// takes the worst P_S. Those are its noise interval ([`Belief::ped_margin`]) less what
     /// the model rules out:
-    /// - a pedestrian who has not stepped past its kerb point has decided nothing yet: the
-    ///   interval stops at the kerb point (beyond it the pedestrian would be one who walks);
+    /// - short of its kerb point a pedestrian has decided nothing yet; past it, it is one who
+    ///   walks, also when observed short of it (its interval then takes both parts);
     /// - one who has stepped past it did so while no vehicle held the crossing, so not within
-    ///   the time the ego has held it ([`Belief::with_ego_holds`]); walking at least
+    ///   the time the ego, or cars standing on the crossing, have held it
+    ///   ([`Belief::with_ego_holds`], [`Belief::with_car_holds`]); walking at least
     ///   [`PAST_KERB_MIN_SPEED`] since, it is not within that distance past the kerb point;
     /// - one whom the cars on its crossing hold at the kerb
     ///   ([`crate::behavior::kerb_hold_time`], on `idx`, the index of the most likely scene,
@@ -371,6 +372,12 @@ impl Belief {
                     (at - margin).max(0.0) - back,
                     (at + margin).min(kerb) - back,
                 ));
+                // Observed short of its kerb point, it may be a walker just past it, unless
+                // the crossing has been held since it could have stepped there.
+                let walkers_from = kerb + PAST_KERB_MIN_SPEED * self.hold_time(on.crossing);
+                if at + margin > walkers_from {
+                    spans.push((walkers_from, at + margin));
+                }
             }
         } else if margin == 0.0 {
             spans.push((at, at)); // exact: nothing to rule out

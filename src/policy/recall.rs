@@ -14,8 +14,10 @@
 //! It also counts, per crossing, the consecutive steps in which the ego has held that
 //! crossing's kerb pedestrians ([`crate::behavior::ego_holds_kerb`]): none of them can have
 //! stepped onto the road meanwhile, which bounds where a noisy observation may truly put them
-//! ([`Belief::with_ego_holds`]). Only the ego's holds count: its state is exact, the cars' are
-//! observed (counting them too was measured: docs/checker.md, version 8).
+//! ([`Belief::with_ego_holds`]). The cars' holds count likewise, but only a car standing on
+//! the crossing by more than the sensor's noise ([`Belief::kerb_holders`]; a recalled one
+//! included): an approaching car's hold rests on its observed speed, and counting those was
+//! measured to remove walkers who were there (docs/checker.md, version 8, "Held pedestrians").
 
 use crate::belief::{Belief, Track};
 use crate::map::Map;
