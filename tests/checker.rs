@@ -364,7 +364,7 @@ fn ego(map: &Map, s: f64, v: f64) -> EgoState {
 }
 
 #[test]
-fn decomposition_never_rises_when_entities_are_added() {
+fn decomposition_never_rises_when_entities_are_added_but_a_holder() {
     let (map, t) = coarse_table();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
     let ego_start = map.ego().stop_line_s - 2.0;
@@ -412,9 +412,18 @@ fn decomposition_never_rises_when_entities_are_added() {
                 });
             }
             let now = t.ps_scene(&map, &scene);
+            // A car that holds a pedestrian at its kerb takes that pedestrian's pairs to itself
+            // (`behavior::KerbHolds`): the one addition that may raise P_S.
+            let idx = safeturn::behavior::SceneIndex::new(&map, &scene);
+            let holds = safeturn::behavior::KerbHolds::of_scene(&map, &scene, &idx);
+            let holder = k % 2 == 0
+                && scene
+                    .pedestrians
+                    .iter()
+                    .any(|p| holds.held(p.id).is_some_and(|c| holds.holds(c, k)));
             for a in 0..4 {
                 assert!(
-                    now[a] <= prev[a] + 1e-12,
+                    holder || now[a] <= prev[a] + 1e-12,
                     "adding an entity raised P_S: {prev:?} -> {now:?}"
                 );
                 assert!((0.0..=1.0).contains(&now[a]));
@@ -610,8 +619,8 @@ fn the_noise_interval_of_a_pedestrian_on_the_road_is_its_exact_worst_case() {
 
     // The previous-observation belief gives every pedestrian ±2 σ of the sensor's position
     // noise (none with a perfect sensor). The shield evaluates one on the road over that
-    // interval, one before the kerb up to the kerb point only: past it, it would be one who
-    // has decided to walk.
+    // interval; one observed before the kerb as one who decides there up to the kerb point,
+    // and past it as a walker who stepped out (nobody held the crossing).
     let kerb = c.road_start - map.vtypes.ped.length / 2.0;
     let on_road = ped_at(c.road_start + 1.0);
     let at_kerb = ped_at(kerb - 0.3);
@@ -642,7 +651,10 @@ fn the_noise_interval_of_a_pedestrian_on_the_road_is_its_exact_worst_case() {
     let (road, waiting) = spans(SensorSpec::EVALUATION);
     let (s_road, s_kerb) = (c.road_start + 1.0, kerb - 0.3);
     assert!(close(&road, &[(s_road - 1.0, s_road + 1.0)]), "{road:?}");
-    assert!(close(&waiting, &[(s_kerb - 1.0, kerb)]), "{waiting:?}");
+    assert!(
+        close(&waiting, &[(s_kerb - 1.0, kerb), (kerb, s_kerb + 1.0)]),
+        "{waiting:?}"
+    );
     let (road, waiting) = spans(SensorSpec::PERFECT);
     assert!(close(&road, &[(s_road, s_road)]), "{road:?}");
     assert!(close(&waiting, &[(s_kerb, s_kerb)]), "{waiting:?}");
@@ -749,6 +761,84 @@ fn a_kerb_pedestrian_held_by_a_car_on_its_crossing_does_not_hold_the_ego() {
     assert!(
         holding[3] > 0.99,
         "a held one does not, before the ego is over its area: {holding:?}"
+    );
+}
+
+#[test]
+fn a_kerb_pedestrian_is_paired_only_with_the_car_that_holds_it() {
+    // Scenario e's gridlock: the ego stands in the junction short of the west crossing, an
+    // eastbound car stands on that crossing waiting for it, a westbound one waits at its line.
+    // Paired with the westbound car, or with none, the kerb pedestrian would be free to step
+    // out; it is not while the eastbound car stands there, and that pair models how long.
+    use safeturn::belief::{Belief, Qmdp};
+    let map = Map::load_default().unwrap();
+    let t = paper_table();
+    let k = map.crossings.iter().position(|c| c.id == "C_c2").unwrap();
+    let ped = ped_on(&map, 7, k, 1.5, 0.0);
+    let car = |id: u32, route: &str, s: f64| {
+        let (pos, heading) = map.routes[map.route_by_id(route).unwrap()].pose(s);
+        Car {
+            id,
+            pos,
+            heading,
+            speed: 0.0,
+            route: None,
+        }
+    };
+    let (holder, other) = (car(3, "WE", 44.4), car(4, "EW", 40.9));
+    let scene = Scene {
+        step: 0,
+        ego: ego(&map, 50.14, 0.0),
+        cars: vec![holder, other],
+        pedestrians: vec![ped],
+        obstacles: vec![],
+    };
+    let pair = |c: Option<&Car>, p: Option<&Pedestrian>| t.ps_pair(&map, &scene, c, p);
+    let min = |pairs: &[[f64; 4]]| -> [f64; 4] {
+        std::array::from_fn(|a| pairs.iter().map(|v| v[a]).fold(1.0, f64::min))
+    };
+    let without_free_ped = [
+        pair(None, None),
+        pair(Some(&holder), None),
+        pair(Some(&other), None),
+        pair(Some(&holder), Some(&ped)),
+    ];
+    let mut all = without_free_ped.to_vec();
+    all.extend([pair(None, Some(&ped)), pair(Some(&other), Some(&ped))]);
+    let (held, plain) = (min(&without_free_ped), min(&all));
+    assert!(
+        plain[3] < held[3] - 0.1,
+        "the free pairs make the difference: {plain:?} / {held:?}"
+    );
+    let close = |x: [f64; 4], y: [f64; 4]| (0..4).all(|a| (x[a] - y[a]).abs() < 1e-12);
+    assert!(close(t.ps_scene(&map, &scene), held));
+    let belief = Belief::new(scene.clone());
+    assert!(close(t.ps_belief(&map, &belief, Qmdp::Presence), held));
+
+    // Under noise its interval reaches past its kerb point: a walker who stepped out before the
+    // car came may be there, and it is paired as always; unless the crossing has been held
+    // for longer than such a walker needs to be further on.
+    let noisy = belief.with_ped_noise((0.3, 0.0));
+    assert!(noisy.ped_margin(&map, &ped) > 0.5);
+    let unheld = t.ps_belief(&map, &noisy, Qmdp::Presence);
+    assert!(unheld[3] <= plain[3] + 1e-12, "{unheld:?} / {plain:?}");
+    let mut holds = vec![0.0; map.crossings.len()];
+    holds[k] = 5.0;
+    let long_held = noisy.with_car_holds(holds);
+    let idx = safeturn::behavior::SceneIndex::new(&map, &scene);
+    assert_eq!(long_held.kerb_holds(&map, &idx).held(ped.id), Some(k));
+    assert!(long_held.surely_before_kerb(&map, &ped));
+    assert!(t.ps_belief(&map, &long_held, Qmdp::Presence)[3] > plain[3] + 0.1);
+
+    // Off the crossing the car holds nobody.
+    let away = Scene {
+        cars: vec![car(3, "WE", 30.0), other],
+        ..scene.clone()
+    };
+    let idx = safeturn::behavior::SceneIndex::new(&map, &away);
+    assert_eq!(
+        safeturn::behavior::KerbHolds::of_scene(&map, &away, &idx).held(ped.id),
+        None
     );
 }
 
