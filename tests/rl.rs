@@ -7,6 +7,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use safeturn::checker::shield::ShieldKind;
+use safeturn::checker::shield_pairs;
 use safeturn::checker::{CheckerParams, PsTable, Resolution, SharedTable, safe_actions};
 use safeturn::eval::{Controller, run_episode};
 use safeturn::map::Map;
@@ -368,8 +369,11 @@ fn safe_rl_acts_only_within_a_safe_and_rl_ignores_the_mask() {
         assert_eq!(m, mask);
         assert!(mask[a], "action {a} outside A_safe {mask:?}");
         assert!(mask.iter().zip(&q).all(|(&ok, &qa)| !ok || qa <= q[a]));
+        // Safe RL fuses Q over the shield's pairs, RL over all of them (the two differ only
+        // where a car holds a pedestrian at its kerb).
+        assert_eq!(q, fused_q_ps(&net, &t, &map, s).0);
         let (b, qb, _, _) = plain.decide(&map, s);
-        assert_eq!(q, qb);
+        assert_eq!(qb, fused_q(&net, &map, s));
         assert!((0..4).all(|k| qb[k] <= qb[b]));
         restricted += usize::from(mask.iter().any(|m| !m));
     }
@@ -403,11 +407,16 @@ fn adding_entities_never_raises_the_fused_values() {
             smaller.pedestrians.remove(i);
         }
         let (q_small, ps_small) = fused_q_ps(&net, &t, &map, &smaller);
+        // Removing a car that holds a pedestrian at its kerb frees that pedestrian: the one
+        // removal that may lower them.
+        let freed = shield_pairs(&map, s).len() != pairs(s).count();
         for a in 0..4 {
-            assert!(ps_full[a] <= ps_small[a] && q_full[a] <= q_small[a]);
+            assert!(freed || (ps_full[a] <= ps_small[a] && q_full[a] <= q_small[a]));
         }
-        assert_eq!(fused_q(&net, &map, s), q_full);
-        checked += 1;
+        if !freed {
+            assert_eq!(fused_q(&net, &map, s), q_full);
+            checked += 1;
+        }
     }
     assert!(checked > 50);
     // The pairs include the absent ones: (n_c + 1)(n_p + 1).

@@ -257,28 +257,35 @@ impl PsTable {
 
     /// [`PsTable::ps_scene`] with its decisive part ([`Safety`]).
     pub fn safety_scene(&self, map: &Map, scene: &Scene) -> Safety {
-        let cars: Vec<Option<&Car>> = std::iter::once(None)
-            .chain(scene.cars.iter().map(Some))
-            .collect();
-        let peds: Vec<Option<&Pedestrian>> = std::iter::once(None)
-            .chain(scene.pedestrians.iter().map(Some))
-            .collect();
-        let idx = crate::behavior::SceneIndex::new(map, scene);
-        let holds = crate::behavior::KerbHolds::of_scene(map, scene, &idx);
         let mut out = Safety::default();
-        for c in &cars {
-            for p in &peds {
-                if let Some(k) = p.and_then(|p| holds.held(p.id))
-                    && !c.is_some_and(|c| holds.holds(k, c.id))
-                {
-                    continue;
-                }
-                let ps = self.ps_pair(map, scene, *c, *p);
-                out.fold(&ps, &ps);
-            }
+        for (c, p) in shield_pairs(map, scene) {
+            let ps = self.ps_pair(map, scene, c, p);
+            out.fold(&ps, &ps);
         }
         out
     }
+}
+
+/// The (car or absent) × (pedestrian or absent) pairs of a scene that the shield evaluates:
+/// all of them but those that put a pedestrian held at its kerb with a car that does not hold
+/// it ([`crate::behavior::KerbHolds`]).
+pub fn shield_pairs<'a>(
+    map: &Map,
+    scene: &'a Scene,
+) -> Vec<(Option<&'a Car>, Option<&'a Pedestrian>)> {
+    let idx = crate::behavior::SceneIndex::new(map, scene);
+    let holds = crate::behavior::KerbHolds::of_scene(map, scene, &idx);
+    let cars = std::iter::once(None).chain(scene.cars.iter().map(Some));
+    cars.flat_map(|c| {
+        std::iter::once(None)
+            .chain(scene.pedestrians.iter().map(Some))
+            .map(move |p| (c, p))
+    })
+    .filter(|(c, p)| {
+        let held = p.and_then(|p| holds.held(p.id));
+        held.is_none_or(|k| c.is_some_and(|c| holds.holds(k, c.id)))
+    })
+    .collect()
 }
 
 impl PsTable {

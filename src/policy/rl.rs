@@ -2,7 +2,9 @@
 //! split into canonical scenes, one per (car track or absent) × (pedestrian track or absent),
 //! the one with both absent included; Q (from the network on the pair's 12-D features) and P_S
 //! (from the table) are averaged over the tracks' hypotheses (QMDP) and fused with an
-//! element-wise min over the pairs ([`Belief::qmdp_min`]).
+//! element-wise min over the pairs ([`Belief::qmdp_min`]). The masked policies leave out the
+//! pairs of a pedestrian held at its kerb with a car that does not hold it
+//! ([`crate::behavior::KerbHolds`], for Q as for P_S); plain RL keeps the paper's pairs.
 //!
 //! - safe RL: argmax of the fused Q over the actions the shield allows
 //!   (`checker::shield`: the remaining risk budget by default);
@@ -46,7 +48,8 @@ pub fn fused_q(net: &QNet, map: &Map, scene: &Scene) -> [f32; 4] {
     q
 }
 
-/// Fused Q and fused P_S in one pass over the pairs (the same pairs as `PsTable::ps_scene`).
+/// Fused Q and fused P_S of the masked policies in one pass over
+/// [`crate::checker::shield_pairs`].
 pub fn fused_q_ps(
     net: &QNet,
     table: &SharedTable,
@@ -55,7 +58,7 @@ pub fn fused_q_ps(
 ) -> ([f32; 4], [f64; 4]) {
     let mut q = [f32::INFINITY; 4];
     let mut ps = [1.0f64; 4];
-    for (c, p) in pairs(scene) {
+    for (c, p) in crate::checker::shield_pairs(map, scene) {
         let qp = net.q(&features(map, &scene.ego, c, p));
         let pp = table.ps_pair(map, scene, c, p);
         for a in 0..4 {
