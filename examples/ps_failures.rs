@@ -44,10 +44,17 @@ pub fn trace_state(state: usize) {
         canonical_scenario(&params, &t.meta.checker),
     );
     w.reset_to(1, scene).unwrap();
+    // As the validation: the safest action, held for one model step.
+    let hold = t.meta.checker.steps_per_model_step(params.dt);
+    let (mut held, mut a) = (0, 0);
     while !w.outcome().is_terminal() {
         let s = w.scene();
         let ps = t.ps_pair(&map, s, s.cars.first(), s.pedestrians.first());
-        let a = safest_action(&ps);
+        if held == 0 {
+            a = safest_action(&ps);
+            held = hold;
+        }
+        held -= 1;
         let car = s
             .cars
             .first()

@@ -210,3 +210,34 @@ fn at_a_corner_a_pedestrian_belongs_to_the_crossing_it_walks_along() {
         .unwrap();
     assert_eq!(id(diag.crossing), "C_c1");
 }
+
+#[test]
+fn a_pedestrian_walking_off_a_crossing_sideways_is_leaving_it() {
+    // SUMO's pedestrian who has crossed C_c1 westwards walks south over the corner's walking
+    // area to its sidewalk, across the extension of C_c1's centre line: heading alone (south,
+    // perpendicular to the crossing) does not say which way along it walks; moving away from
+    // the centre line off the road does. Episode 4563 of SUMO e at seed 20261225.
+    let m = map();
+    let c1 = m.crossings.iter().position(|c| c.id == "C_c1").unwrap();
+    let c = &m.crossings[c1];
+    let south = -std::f64::consts::FRAC_PI_2;
+    let (pos, _) = c.path.to_world(c.road_start - 0.02, -1.82);
+    let leaving = m.match_crossing_within(pos, south, 1.0).unwrap();
+    assert_eq!(leaving.crossing, c1);
+    assert_eq!(leaving.dir, -1.0, "walking away from C_c1's west kerb");
+    // Walking north, towards the centre line, it may be about to cross: towards the road.
+    let coming = m.match_crossing_within(pos, -south, 1.0).unwrap();
+    assert_eq!(coming.dir, 1.0);
+    // At the far kerb the same motion away points the other way along the path.
+    let (far, _) = c.path.to_world(c.road_end + 0.5, -1.82);
+    assert_eq!(m.match_crossing_within(far, south, 1.0).unwrap().dir, 1.0);
+    // Within the noise of the centre line the sign of the offset is not known: no call.
+    let (near, _) = c.path.to_world(c.road_start - 0.5, -0.6);
+    assert_eq!(m.match_crossing_within(near, south, 1.0).unwrap().dir, 1.0);
+    // On the road a sideways step does not make it leave.
+    let (on_road, _) = c.path.to_world(c.road_start + 1.0, -1.82);
+    assert_eq!(
+        m.match_crossing_within(on_road, south, 1.0).unwrap().dir,
+        1.0
+    );
+}

@@ -712,3 +712,40 @@ fn readme_regions_are_rewritten_and_bad_markers_are_errors() {
     let e = err("<!-- report:begin table /no/such.json -->\n<!-- report:end -->\n");
     assert!(e.contains("/no/such.json"), "{e}");
 }
+
+#[test]
+fn calibration_counts_the_sampled_state_as_the_unit() {
+    // 100 states of 20 episodes: 99 always succeed, one never does. Pooled as 2,000
+    // independent episodes the rate 0.95 would have a binomial standard error of 0.0049; its
+    // episodes share one start, so the state is the unit and the error is that of 1 in 100.
+    let samples: Vec<Sample> = (0..100)
+        .map(|i| Sample {
+            state: i,
+            predicted: 1.0,
+            successes: if i == 0 { 0 } else { 20 },
+            collisions: 0,
+            episodes: 20,
+        })
+        .collect();
+    let row = calibration(&samples, &[0.0, 1.0])[0];
+    assert!((row.empirical - 0.99).abs() < 1e-12);
+    let pooled = (0.99f64 * 0.01 / 2000.0).sqrt();
+    // sqrt(n/(n-1) * sum_i (successes_i - p * episodes_i)^2) / episodes: 0.0100.
+    let by_state =
+        (100.0f64 / 99.0 * ((20.0f64 * 0.99).powi(2) + 99.0 * 0.2f64.powi(2))).sqrt() / 2000.0;
+    assert!(
+        (row.empirical_se - by_state).abs() < 1e-12,
+        "{} vs {by_state}",
+        row.empirical_se
+    );
+    assert!(row.empirical_se > 4.0 * pooled);
+    // Independent failures spread over the states: the binomial error stands.
+    let spread: Vec<Sample> = (0..100)
+        .map(|i| Sample {
+            successes: if i < 20 { 19 } else { 20 },
+            ..samples[i]
+        })
+        .collect();
+    let row = calibration(&spread, &[0.0, 1.0])[0];
+    assert!((row.empirical_se - pooled).abs() < 1e-12);
+}

@@ -56,7 +56,9 @@ pub struct CalibrationRow {
     pub states: usize,
     pub predicted_mean: f64,
     pub empirical: f64,
-    /// Standard error of the empirical rate (episodes pooled).
+    /// Standard error of the empirical rate, with the sampled state as the unit: the episodes
+    /// of one state share its start and are not independent draws (cluster-robust; over the
+    /// states the rate is a ratio estimator). Not smaller than the pooled binomial one.
     pub empirical_se: f64,
     /// Fraction of the episodes that ended in a collision.
     pub collision_rate: f64,
@@ -203,11 +205,7 @@ pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
                 states: inside.len(),
                 predicted_mean: inside.iter().map(|s| s.predicted).sum::<f64>() / n,
                 empirical: p,
-                empirical_se: if eps > 0 {
-                    (p * (1.0 - p) / f64::from(eps)).sqrt()
-                } else {
-                    0.0
-                },
+                empirical_se: clustered_se(&inside, p),
                 collision_rate: if eps > 0 {
                     f64::from(coll) / f64::from(eps)
                 } else {
@@ -221,6 +219,26 @@ pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
             }
         })
         .collect()
+}
+
+/// Standard error of the pooled success rate `p` of `samples`: the larger of the binomial one
+/// (every episode independent) and the cluster-robust one by state,
+/// sqrt(n/(n−1) · Σ_i (successes_i − p · episodes_i)²) / Σ_i episodes_i.
+pub fn clustered_se(samples: &[&Sample], p: f64) -> f64 {
+    let eps: f64 = samples.iter().map(|s| f64::from(s.episodes)).sum();
+    if eps == 0.0 {
+        return 0.0;
+    }
+    let binomial = (p * (1.0 - p) / eps).sqrt();
+    let n = samples.len() as f64;
+    if n < 2.0 {
+        return binomial;
+    }
+    let ss: f64 = samples
+        .iter()
+        .map(|s| (f64::from(s.successes) - p * f64::from(s.episodes)).powi(2))
+        .sum();
+    binomial.max((n / (n - 1.0) * ss).sqrt() / eps)
 }
 
 /// The calibration rows as `safeturn check --validate` prints them: a header and one line per
