@@ -3,6 +3,8 @@
 //! and the last states of a few failing walks.
 //!
 //! cargo run --release --example model_walk -- EGO_S EGO_V [ROUTE CAR_S CAR_V] [WALKS]
+//! (`PED="C_c2 0 4.8"`: a pedestrian on a crossing, direction slot, position; `SHOW_GOAL=1`:
+//! also print the first walk that reaches the goal, to see how the model leaves a standstill)
 
 use std::sync::Arc;
 
@@ -51,7 +53,22 @@ fn main() -> safeturn::Result<()> {
         cw.push((g.car_absent(), 1.0));
     }
     let c0 = cw.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
-    let start = g.state(e0, c0, g.ped_absent());
+    let p0 = match std::env::var("PED") {
+        Ok(spec) => {
+            let f: Vec<&str> = spec.split_whitespace().collect();
+            let k = map
+                .crossings
+                .iter()
+                .position(|c| c.id == f[0])
+                .expect("crossing");
+            let mut pw = Vec::new();
+            g.ped_weights(k, f[1].parse().unwrap(), f[2].parse().unwrap(), 1.0, &mut pw);
+            pw.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0
+        }
+        Err(_) => g.ped_absent(),
+    };
+    let start = g.state(e0, c0, p0);
+    let mut goal_shown = std::env::var("SHOW_GOAL").is_err();
     let walks = num(5, 2000.0) as u64;
     let mut r = rng(7, Stream::World);
     let mut sc = Scratch::default();
@@ -116,7 +133,16 @@ fn main() -> safeturn::Result<()> {
             path.push(st);
         }
         match done {
-            Some(v) if v > 0.5 => goals += 1,
+            Some(v) if v > 0.5 => {
+                goals += 1;
+                if !goal_shown {
+                    goal_shown = true;
+                    println!("-- a walk to the goal:");
+                    for &s in path.iter().take(30) {
+                        println!("   {}", describe(s));
+                    }
+                }
+            }
             Some(_) => {
                 colls += 1;
                 if shown < 4 {
