@@ -19,8 +19,16 @@ fn main() {
     {
         let d = t.grid.decode(s.state);
         println!(
-            "{} {} ok/{}  ego s{} v{}  car {:?}  ped {:?}",
-            s.state, s.successes, s.episodes, d.ego_s, d.ego_v, d.car, d.ped
+            "{} {} ok/{} ({} collisions, P_S {:.5})  ego s{} v{}  car {:?}  ped {:?}",
+            s.state,
+            s.successes,
+            s.episodes,
+            s.collisions,
+            s.predicted,
+            d.ego_s,
+            d.ego_v,
+            d.car,
+            d.ped
         );
     }
 }
@@ -58,7 +66,13 @@ pub fn trace_state(state: usize) {
         let car = s
             .cars
             .first()
-            .map(|c| format!("car ({:.1},{:.1}) v{:.1}", c.pos.x, c.pos.y, c.speed))
+            .map(|c| {
+                let (route, s) = c.route.map_or(("?", 0.0), |(r, s)| (map.routes[r].id.as_str(), s));
+                format!(
+                    "car ({:.1},{:.1}) {route}@{s:.2} v{:.1}",
+                    c.pos.x, c.pos.y, c.speed
+                )
+            })
             .unwrap_or_default();
         let ped = s
             .pedestrians
