@@ -62,7 +62,13 @@ fn main() -> safeturn::Result<()> {
                 .position(|c| c.id == f[0])
                 .expect("crossing");
             let mut pw = Vec::new();
-            g.ped_weights(k, f[1].parse().unwrap(), f[2].parse().unwrap(), 1.0, &mut pw);
+            g.ped_weights(
+                k,
+                f[1].parse().unwrap(),
+                f[2].parse().unwrap(),
+                1.0,
+                &mut pw,
+            );
             pw.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0
         }
         Err(_) => g.ped_absent(),

@@ -67,7 +67,9 @@ pub fn trace_state(state: usize) {
             .cars
             .first()
             .map(|c| {
-                let (route, s) = c.route.map_or(("?", 0.0), |(r, s)| (map.routes[r].id.as_str(), s));
+                let (route, s) = c
+                    .route
+                    .map_or(("?", 0.0), |(r, s)| (map.routes[r].id.as_str(), s));
                 format!(
                     "car ({:.1},{:.1}) {route}@{s:.2} v{:.1}",
                     c.pos.x, c.pos.y, c.speed
