@@ -78,27 +78,29 @@ impl Recall {
         for e in self.pedestrians.iter_mut() {
             e.1 += 1;
         }
-        // A road user the belief still tracks (at any presence) is the belief's to weigh.
+        // Each road user's last detection is kept for `horizon` steps, also while the belief
+        // still tracks it: a belief may keep an undetected track for a step or two and then
+        // drop it (the ensemble does), and the road user must not vanish with it.
         let horizon = self.horizon;
         let cars = belief.car_tracks();
         let peds = belief.pedestrian_tracks();
-        self.cars
-            .retain(|(c, age)| *age <= horizon && !cars.iter().any(|t| t.id == c.id));
-        self.pedestrians
-            .retain(|(p, age)| *age <= horizon && !peds.iter().any(|t| t.id == p.id));
-        // Remember what was detected at this step.
         let scene = belief.most_likely();
         let seen = |id| cars.iter().any(|t| t.id == id && t.observed);
+        let detected: Vec<Car> = scene.cars.iter().filter(|c| seen(c.id)).copied().collect();
         self.cars
-            .extend(scene.cars.iter().filter(|c| seen(c.id)).map(|&c| (c, 0)));
+            .retain(|(c, age)| *age <= horizon && !detected.iter().any(|d| d.id == c.id));
+        self.cars.extend(detected.into_iter().map(|c| (c, 0)));
         let seen = |id| peds.iter().any(|t| t.id == id && t.observed);
-        self.pedestrians.extend(
-            scene
-                .pedestrians
-                .iter()
-                .filter(|p| seen(p.id))
-                .map(|&p| (p, 0)),
-        );
+        let detected: Vec<Pedestrian> = scene
+            .pedestrians
+            .iter()
+            .filter(|p| seen(p.id))
+            .copied()
+            .collect();
+        self.pedestrians
+            .retain(|(p, age)| *age <= horizon && !detected.iter().any(|d| d.id == p.id));
+        self.pedestrians
+            .extend(detected.into_iter().map(|p| (p, 0)));
         let ego = &belief.most_likely().ego;
         self.ego_holds.resize(map.crossings.len(), 0);
         for (k, n) in self.ego_holds.iter_mut().enumerate() {
@@ -112,7 +114,7 @@ impl Recall {
         let mut with_recalled = scene.clone();
         with_recalled
             .cars
-            .extend(self.recalled_cars(map, params.dt));
+            .extend(self.recalled_cars(map, params.dt, belief));
         let holders =
             belief.kerb_holders(map, &crate::behavior::SceneIndex::new(map, &with_recalled));
         self.car_holds.resize(map.crossings.len(), 0);
@@ -137,12 +139,14 @@ impl Recall {
         hold_times(&self.car_holds, dt)
     }
 
-    /// The cars recalled and not detected at the last step, advanced to it. Entries of age 0
-    /// are that step's detections, which the belief holds itself.
-    fn recalled_cars(&self, map: &Map, dt: f64) -> Vec<Car> {
+    /// The cars recalled and not detected at the last step, advanced to it; a road user the
+    /// belief still tracks (at any presence) is the belief's to weigh. Entries of age 0 are
+    /// that step's detections, which the belief holds itself.
+    fn recalled_cars(&self, map: &Map, dt: f64, belief: &Belief) -> Vec<Car> {
+        let tracked = belief.car_tracks();
         self.cars
             .iter()
-            .filter(|e| e.1 > 0)
+            .filter(|e| e.1 > 0 && !tracked.iter().any(|t| t.id == e.0.id))
             .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
             .collect()
     }
@@ -154,11 +158,12 @@ impl Recall {
         let holds = self.ego_hold_times(dt);
         let car_holds = self.car_hold_times(dt);
         let held = holds.iter().chain(&car_holds).any(|&t| t > 0.0);
-        let recalled_cars = self.recalled_cars(map, dt);
+        let recalled_cars = self.recalled_cars(map, dt, belief);
+        let tracked = belief.pedestrian_tracks();
         let recalled_peds: Vec<Pedestrian> = self
             .pedestrians
             .iter()
-            .filter(|e| e.1 > 0)
+            .filter(|e| e.1 > 0 && !tracked.iter().any(|t| t.id == e.0.id))
             .map(|&(p, age)| advance_pedestrian(map, p, dt * f64::from(age)))
             .collect();
         if recalled_cars.is_empty() && recalled_peds.is_empty() {
@@ -334,6 +339,70 @@ mod tests {
         assert_eq!(r.ego_hold_times(params.dt)[c1], 0.0);
         r.reset();
         assert!(r.ego_hold_times(params.dt).is_empty());
+    }
+
+    #[test]
+    fn a_detection_is_recalled_when_the_belief_drops_its_track_a_step_later() {
+        // Ensemble e, seed 1, episode 2651: the pedestrian detected at steps 1-2 is tracked
+        // undetected at step 3 and dropped at step 4; the ego must still see it at step 4.
+        let map = Map::load_default().unwrap();
+        let params = Params::default();
+        let k = map.crossings.iter().position(|c| c.id == "C_c1").unwrap();
+        let c = &map.crossings[k];
+        let (pos, heading) = c.path.to_world(7.5, 0.0);
+        let ped = Pedestrian {
+            id: 1,
+            pos,
+            heading: heading + std::f64::consts::PI,
+            speed: 1.0,
+            on: Some(OnCrossing {
+                crossing: k,
+                s: 7.5,
+                t: 0.0,
+                dir: -1.0,
+            }),
+        };
+        let ego = belief_with_ego(&map, map.ego().stop_line_s, 0.0)
+            .most_likely()
+            .ego;
+        let with = |observed: bool, presence: f64| {
+            Belief::from_tracks(
+                &map,
+                0,
+                ego,
+                vec![],
+                vec![],
+                vec![Track {
+                    id: 1,
+                    presence,
+                    hyps: vec![Some(ped)],
+                    observed,
+                }],
+                crate::belief::PRESENCE_THRESHOLD,
+            )
+        };
+        let mut r = Recall::new(5);
+        r.update(&map, &params, &with(true, 1.0));
+        // Tracked but not detected: the belief's to weigh, nothing added.
+        let kept = with(false, 0.8);
+        r.update(&map, &params, &kept);
+        let aug = r.augment(&map, params.dt, &kept);
+        assert!(aug.is_none_or(|b| b.pedestrian_tracks().len() == 1));
+        // Dropped: recalled from its detection two steps back, walked on at its speed.
+        let gone = belief_with_ego(&map, map.ego().stop_line_s, 0.0);
+        r.update(&map, &params, &gone);
+        let aug = r.augment(&map, params.dt, &gone).expect("recalled");
+        let p = aug.most_likely().pedestrians[0];
+        assert_eq!(p.id, 1);
+        assert!((p.on.unwrap().s - (7.5 - 2.0 * params.dt)).abs() < 1e-9);
+        // Beyond the horizon it is forgotten.
+        for _ in 0..5 {
+            r.update(&map, &params, &gone);
+        }
+        assert!(
+            r.augment(&map, params.dt, &gone)
+                .is_none_or(|b| b.pedestrian_tracks().is_empty())
+        );
     }
 
     #[test]
