@@ -18,8 +18,8 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 use safeturn::belief::{Qmdp, UpdaterKind, UpdaterSpec};
+use safeturn::checker::PsTable;
 use safeturn::checker::shield::ShieldKind;
-use safeturn::checker::{CheckerParams, PsTable};
 use safeturn::eval::{Controller, run_episode};
 use safeturn::map::Map;
 use safeturn::params::Params;
@@ -29,6 +29,8 @@ use safeturn::scenario::{Scenario, SensorSpec};
 use safeturn::scene::{EntityId, Outcome, Scene};
 use safeturn::sensor::Sensor;
 use safeturn::world::{MirrorWorld, World};
+
+mod common;
 
 /// One simulation step as seen by the classifier.
 struct Step {
@@ -150,15 +152,7 @@ fn main() -> safeturn::Result<()> {
     let params = Params::default();
     let map = Arc::new(Map::load_default()?);
     // PED_BIRTH=p: the table built with that pedestrian appearance probability per model step.
-    let mut checker = CheckerParams {
-        res: safeturn::checker::Resolution::parse(
-            &std::env::var("RESOLUTION").unwrap_or_else(|_| "paper".into()),
-        )?,
-        ..CheckerParams::default()
-    };
-    if let Some(p) = std::env::var("PED_BIRTH").ok().and_then(|v| v.parse().ok()) {
-        checker.ped_birth = p;
-    }
+    let checker = common::checker_from_env()?;
     let table =
         Arc::new(PsTable::load_or_build(&root.join("cache"), &map, &params, &checker, true)?.0);
     let qmdp = Qmdp::Presence;

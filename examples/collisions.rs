@@ -4,13 +4,13 @@
 //!
 //! cargo run --release --example collisions [scenario] [policy] [updater] [episodes] [shown]
 //! (SHOW_STEPS=N: how many steps are shown before each collision; QMDP=presence|threshold;
-//! SEED=N; EPISODE=K; RESOLUTION=name; SHIELD=budget|threshold; HOLD=interruptible|fixed; OUTCOME=timeout shows timeouts instead. "safe" is the λ-threshold set, for reference.)
+//! SEED=N; EPISODE=K; RESOLUTION=name; PED_BIRTH=p; SHIELD=budget|threshold; HOLD=interruptible|fixed; OUTCOME=timeout shows timeouts instead. "safe" is the λ-threshold set, for reference.)
 
 use std::sync::Arc;
 
 use safeturn::belief::{Qmdp, UpdaterKind, UpdaterSpec};
 use safeturn::checker::shield::ShieldKind;
-use safeturn::checker::{CheckerParams, PsTable, safe_actions};
+use safeturn::checker::{PsTable, safe_actions};
 use safeturn::eval::{Controller, run_episode};
 use safeturn::map::Map;
 use safeturn::params::Params;
@@ -19,6 +19,8 @@ use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
 use safeturn::sensor::Sensor;
 use safeturn::world::{MirrorWorld, World};
+
+mod common;
 
 fn main() -> safeturn::Result<()> {
     let args: Vec<String> = std::env::args().collect();
@@ -43,12 +45,7 @@ fn main() -> safeturn::Result<()> {
             &root.join("cache"),
             &map,
             &params,
-            &CheckerParams {
-                res: safeturn::checker::Resolution::parse(
-                    &std::env::var("RESOLUTION").unwrap_or_else(|_| "paper".into()),
-                )?,
-                ..CheckerParams::default()
-            },
+            &common::checker_from_env()?,
             true,
         )?
         .0,

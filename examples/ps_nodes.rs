@@ -7,8 +7,10 @@
 
 use std::sync::Arc;
 
+use safeturn::checker::PsTable;
 use safeturn::checker::table::dequantize;
-use safeturn::checker::{CheckerParams, PsTable};
+
+mod common;
 use safeturn::map::Map;
 use safeturn::params::Params;
 
@@ -18,18 +20,7 @@ fn main() -> safeturn::Result<()> {
     let map = Arc::new(Map::load_default()?);
     let params = Params::default();
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("cache");
-    let (t, _) = PsTable::load_or_build(
-        &dir,
-        &map,
-        &params,
-        &CheckerParams {
-            res: safeturn::checker::Resolution::parse(
-                &std::env::var("RESOLUTION").unwrap_or_else(|_| "paper".into()),
-            )?,
-            ..CheckerParams::default()
-        },
-        true,
-    )?;
+    let (t, _) = PsTable::load_or_build(&dir, &map, &params, &common::checker_from_env()?, true)?;
     let g = &t.grid;
     let mut ego_w = Vec::new();
     g.ego_weights(num(0), num(1), &mut ego_w);

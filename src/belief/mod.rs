@@ -306,8 +306,7 @@ impl Belief {
         let len = map.crossings[on.crossing].path.length();
         let prog = |s: f64| if on.dir >= 0.0 { s } else { len - s };
         let kerb = prog(crate::behavior::kerb_s(map, on.crossing, on.dir));
-        prog(on.s) + self.ped_margin(map, p)
-            <= kerb + PAST_KERB_MIN_SPEED * self.hold_time(on.crossing) + 1e-9
+        prog(on.s) + self.ped_margin(map, p) <= self.walkers_from(kerb, on.crossing) + 1e-9
     }
 
     /// How long (s) crossing `k`'s kerb pedestrians have surely been held, by the ego or by
@@ -315,6 +314,13 @@ impl Belief {
     fn hold_time(&self, k: usize) -> f64 {
         let at = |v: &[f64]| v.get(k).copied().unwrap_or(0.0);
         at(&self.ego_holds).max(at(&self.car_holds))
+    }
+
+    /// The nearest walking progress on crossing `k` of a pedestrian who stepped past the kerb
+    /// point `kerb`: not while the crossing was held, and walking at least
+    /// [`PAST_KERB_MIN_SPEED`] since.
+    fn walkers_from(&self, kerb: f64, k: usize) -> f64 {
+        kerb + PAST_KERB_MIN_SPEED * self.hold_time(k)
     }
 
     /// Pedestrian `p` as the shield evaluates it: its nominal position, and the arcs of its
@@ -374,7 +380,7 @@ impl Belief {
                 ));
                 // Observed short of its kerb point, it may be a walker just past it, unless
                 // the crossing has been held since it could have stepped there.
-                let walkers_from = kerb + PAST_KERB_MIN_SPEED * self.hold_time(on.crossing);
+                let walkers_from = self.walkers_from(kerb, on.crossing);
                 if at + margin > walkers_from {
                     spans.push((walkers_from, at + margin));
                 }
@@ -382,10 +388,7 @@ impl Belief {
         } else if margin == 0.0 {
             spans.push((at, at)); // exact: nothing to rule out
         } else {
-            let gap = (
-                kerb,
-                kerb + PAST_KERB_MIN_SPEED * self.hold_time(on.crossing),
-            );
+            let gap = (kerb, self.walkers_from(kerb, on.crossing));
             let (lo, hi) = (at - margin, at + margin);
             if gap.1 <= gap.0 {
                 spans.push((lo, hi));

@@ -203,8 +203,11 @@ pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
                 lo: w[0],
                 hi: w[1],
                 states: inside.len(),
-                // An empty bin sums to -0.0; its mean is 0.
-                predicted_mean: inside.iter().map(|s| s.predicted).sum::<f64>() / n + 0.0,
+                predicted_mean: if inside.is_empty() {
+                    0.0
+                } else {
+                    inside.iter().map(|s| s.predicted).sum::<f64>() / n
+                },
                 empirical: p,
                 empirical_se: clustered_se(&inside, p),
                 collision_rate: if eps > 0 {

@@ -945,7 +945,8 @@ impl Map {
         slack: f64,
     ) -> Option<CrossingMatch> {
         let mut best: Option<(bool, CrossingMatch)> = None;
-        let reach = 1.0 + slack.max(0.0);
+        let slack = slack.max(0.0);
+        let reach = 1.0 + slack;
         for (k, c) in self.crossings.iter().enumerate() {
             let f = c.path.project(pos);
             if f.s < -reach || f.s > c.path.length() + reach || f.t.abs() > c.width / 2.0 + reach {
@@ -964,7 +965,7 @@ impl Map {
                 let off_road = f.s < c.road_start || f.s > c.road_end;
                 let leaving = !aligned
                     && off_road
-                    && f.t.abs() > slack.max(0.0)
+                    && f.t.abs() > slack
                     && sideways * f.t > 0.0
                     && sideways.abs() >= std::f64::consts::FRAC_1_SQRT_2;
                 let dir = if leaving {

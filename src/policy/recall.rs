@@ -110,16 +110,17 @@ impl Recall {
                 0
             };
         }
-        // A car missed at this step and recalled still stands where it stood.
-        let mut with_recalled = scene.clone();
-        with_recalled
-            .cars
-            .extend(self.recalled_cars(map, params.dt, belief));
-        let holders =
-            belief.kerb_holders(map, &crate::behavior::SceneIndex::new(map, &with_recalled));
+        // A car missed at this step and recalled still stands where it stood. Without any car
+        // nobody holds a crossing, and the scene need not be indexed.
+        let recalled = self.recalled_cars(map, params.dt, belief);
+        let holders = (!scene.cars.is_empty() || !recalled.is_empty()).then(|| {
+            let mut with_recalled = scene.clone();
+            with_recalled.cars.extend(recalled);
+            belief.kerb_holders(map, &crate::behavior::SceneIndex::new(map, &with_recalled))
+        });
         self.car_holds.resize(map.crossings.len(), 0);
         for (k, n) in self.car_holds.iter_mut().enumerate() {
-            *n = if holders.crossing_held(k) {
+            *n = if holders.as_ref().is_some_and(|h| h.crossing_held(k)) {
                 n.saturating_add(1)
             } else {
                 0
