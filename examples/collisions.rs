@@ -92,6 +92,13 @@ fn main() -> safeturn::Result<()> {
             let augmented = recall.augment(&map, params.dt, v.belief);
             let ps = table.ps_belief(&map, augmented.as_ref().unwrap_or(v.belief), qmdp);
             let mask = safe_actions(&ps, table.meta.checker.threshold); // λ-set, for reference
+            // A grounded belief's observation alone, when it has one.
+            let observed = augmented
+                .as_ref()
+                .unwrap_or(v.belief)
+                .grounding()
+                .map(|g| format!(" (observed {:.3?})", table.ps_belief(&map, g, qmdp)))
+                .unwrap_or_default();
             let cars: Vec<String> = v
                 .truth
                 .cars
@@ -125,12 +132,23 @@ fn main() -> safeturn::Result<()> {
                 .iter()
                 .map(|t| {
                     let n = t.hyps.iter().flatten().count();
+                    // Where its present hypotheses are (route@s v, or x,y without a route).
+                    let at: Vec<String> = t
+                        .hyps
+                        .iter()
+                        .flatten()
+                        .map(|c| match c.route {
+                            Some((r, s)) => format!("{}@{s:.0}v{:.0}", map.routes[r].id, c.speed),
+                            None => format!("({:.0},{:.0})v{:.0}", c.pos.x, c.pos.y, c.speed),
+                        })
+                        .collect();
                     format!(
-                        "c{}:{:.2}/{}{}",
+                        "c{}:{:.2}/{}{} {}",
                         t.id,
                         t.presence,
                         n,
-                        if t.observed { "*" } else { "" }
+                        if t.observed { "*" } else { "" },
+                        at.join(",")
                     )
                 })
                 .chain(v.belief.pedestrian_tracks().iter().map(|t| {
@@ -154,7 +172,7 @@ fn main() -> safeturn::Result<()> {
                 }))
                 .collect();
             log.push(format!(
-                "  step {:>3} ego s {:.2} v {:.2} | rule {} act {} | P_S {:.3?} safe {:?} | cars {:?} peds {:?} | tracks {:?}",
+                "  step {:>3} ego s {:.2} v {:.2} | rule {} act {} | P_S {:.3?}{observed} safe {:?} | cars {:?} peds {:?} | tracks {:?}",
                 v.truth.step, v.truth.ego.s, v.truth.ego.speed, rule, v.action, ps, mask,
                 cars, peds, tracks
             ));

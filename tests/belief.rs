@@ -730,3 +730,90 @@ fn detected_road_users_are_never_stray_ensemble_hypotheses() {
         "{checked_peds} {checked_cars}"
     );
 }
+
+/// The updaters that form their own belief (the particle filter here) carry the step's
+/// observation beside it, and the shield takes the worse of the two: an updater that misplaces
+/// or fades a car the sensor sees cannot make the shield forget it.
+#[test]
+fn a_grounded_belief_keeps_what_the_sensor_sees() {
+    use safeturn::belief::Track;
+    use safeturn::checker::{CheckerParams, Resolution, build_table};
+    let m = map();
+    let eps = held_out(1, 5);
+    let mut u = UpdaterSpec::from(UpdaterKind::Particle)
+        .build(&SensorSpec::EVALUATION)
+        .unwrap();
+    for o in &eps[0].observations {
+        u.update(&m, o);
+        let g = u
+            .belief()
+            .grounding()
+            .expect("a particle belief is grounded");
+        assert_eq!(g.most_likely(), &o.scene);
+        assert!(g.grounding().is_none());
+    }
+    let mut previous = UpdaterSpec::from(UpdaterKind::Previous)
+        .build(&SensorSpec::EVALUATION)
+        .unwrap();
+    previous.update(&m, &eps[0].observations[0]);
+    assert!(
+        previous.belief().grounding().is_none(),
+        "the observation is its own ground"
+    );
+
+    let params = Params::default();
+    let checker = CheckerParams {
+        res: Resolution::COARSE,
+        ..CheckerParams::default()
+    };
+    let (table, _) = build_table(&m, &params, &checker, false).unwrap();
+    let route = &m.routes[m.ego_route];
+    let (pos, heading) = route.pose(route.stop_line_s - 6.0);
+    let ego = safeturn::scene::EgoState {
+        s: route.stop_line_s - 6.0,
+        speed: 4.0,
+        pos,
+        heading,
+    };
+    let mut found = false;
+    for &r in &m.car_routes {
+        let (cpos, ch) = m.routes[r].pose(m.routes[r].stop_line_s - 8.0);
+        let seen = Car {
+            id: 7,
+            pos: cpos,
+            heading: ch,
+            speed: 8.0,
+            route: None,
+        };
+        let observed = Belief::new(safeturn::scene::Scene {
+            step: 0,
+            ego,
+            cars: vec![seen],
+            pedestrians: vec![],
+            obstacles: vec![],
+        });
+        // The updater believes the car all but gone.
+        let faded = Belief::from_tracks(
+            &m,
+            0,
+            ego,
+            vec![],
+            vec![Track {
+                id: 7,
+                presence: 0.05,
+                hyps: vec![Some(seen); 5],
+                observed: true,
+            }],
+            vec![],
+            PRESENCE_THRESHOLD,
+        );
+        let alone = table.ps_belief(&m, &faded, Qmdp::Presence);
+        let sensor = table.ps_belief(&m, &observed, Qmdp::Presence);
+        let grounded = table.ps_belief(&m, &faded.clone().with_grounding(observed), Qmdp::Presence);
+        for a in 0..4 {
+            assert_eq!(grounded[a], alone[a].min(sensor[a]), "{r}: {grounded:?}");
+        }
+        found |= (0..4).any(|a| grounded[a] < alone[a] - 0.01);
+    }
+    assert!(found, "no car route made the faded car matter");
+}

@@ -327,7 +327,7 @@ fn calibration_rows_are_redrawn() {
             episodes: 100,
         })
         .collect();
-    let rows = calibration(&samples, &[0.0, 0.5, 0.9, 0.99, 0.999, 1.0]);
+    let rows = calibration(&samples, &[0.0, 0.5, 0.9, 0.99, 0.999, 1.0], 0.0);
     let dir = tempfile::tempdir().unwrap();
     let cal = dir.path().join("calibration.json");
     std::fs::write(&cal, serde_json::to_string(&rows).unwrap()).unwrap();
@@ -727,7 +727,7 @@ fn calibration_counts_the_sampled_state_as_the_unit() {
             episodes: 20,
         })
         .collect();
-    let row = calibration(&samples, &[0.0, 1.0])[0];
+    let row = calibration(&samples, &[0.0, 1.0], 0.0)[0];
     assert!((row.empirical - 0.99).abs() < 1e-12);
     let pooled = (0.99f64 * 0.01 / 2000.0).sqrt();
     // sqrt(n/(n-1) * sum_i (successes_i - p * episodes_i)^2) / episodes: 0.0100.
@@ -746,6 +746,6 @@ fn calibration_counts_the_sampled_state_as_the_unit() {
             ..samples[i]
         })
         .collect();
-    let row = calibration(&spread, &[0.0, 1.0])[0];
+    let row = calibration(&spread, &[0.0, 1.0], 0.0)[0];
     assert!((row.empirical_se - pooled).abs() < 1e-12);
 }

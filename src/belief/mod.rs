@@ -76,6 +76,9 @@ pub struct Belief {
     ego_holds: Vec<f64>,
     /// Per crossing, how long (s) cars standing on it have held them (empty: unknown).
     car_holds: Vec<f64>,
+    /// The sensor's own view of the step (the previous-observation belief) beside a belief
+    /// that an updater formed: the shield takes the worse of the two ([`Belief::grounding`]).
+    grounding: Option<Box<Belief>>,
 }
 
 fn mean_heading(hs: impl Iterator<Item = f64>) -> f64 {
@@ -151,6 +154,7 @@ impl Belief {
             ped_sigma: (0.0, 0.0),
             ego_holds: Vec::new(),
             car_holds: Vec::new(),
+            grounding: None,
         }
     }
 
@@ -188,6 +192,7 @@ impl Belief {
             ped_sigma: (0.0, 0.0),
             ego_holds: Vec::new(),
             car_holds: Vec::new(),
+            grounding: None,
         }
     }
 
@@ -216,6 +221,21 @@ impl Belief {
 
     pub fn ped_noise(&self) -> (f64, f64) {
         self.ped_sigma
+    }
+
+    /// The belief with the sensor's own view of the step beside it ([`Belief::grounding`]).
+    pub fn with_grounding(mut self, observed: Belief) -> Self {
+        self.grounding = Some(Box::new(observed));
+        self
+    }
+
+    /// The previous-observation belief of the step an updater's belief was formed from: each
+    /// detection where the sensor put it, give or take its noise. The shield evaluates both and
+    /// takes the worse ([`crate::checker::PsTable::safety_belief`]), so a learned or sampled
+    /// belief may add road users the sensor does not see, but cannot move a detected one
+    /// beyond the sensor's noise or drop it (docs/belief.md, "Grounding").
+    pub fn grounding(&self) -> Option<&Belief> {
+        self.grounding.as_deref()
     }
 
     /// The belief knowing, per crossing, how long (s) the ego has held that crossing's kerb
@@ -689,6 +709,50 @@ impl PreviousObservation {
     }
 }
 
+/// An updater's belief with the step's previous-observation belief as its grounding
+/// ([`Belief::grounding`]).
+pub struct Grounded {
+    inner: Box<dyn BeliefUpdater>,
+    observed: PreviousObservation,
+    belief: Belief,
+}
+
+impl Grounded {
+    pub fn new(inner: Box<dyn BeliefUpdater>, sensor: &SensorSpec) -> Self {
+        Grounded {
+            inner,
+            observed: PreviousObservation::new(sensor),
+            belief: Belief::empty(),
+        }
+    }
+}
+
+impl BeliefUpdater for Grounded {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+
+    fn reset(&mut self, seed: u64) {
+        self.inner.reset(seed);
+        self.observed.reset(seed);
+        self.belief = Belief::empty();
+    }
+
+    fn update(&mut self, map: &Map, observation: &Observation) {
+        self.inner.update(map, observation);
+        self.observed.update(map, observation);
+        self.belief = self
+            .inner
+            .belief()
+            .clone()
+            .with_grounding(self.observed.belief().clone());
+    }
+
+    fn belief(&self) -> &Belief {
+        &self.belief
+    }
+}
+
 impl BeliefUpdater for PreviousObservation {
     fn name(&self) -> &'static str {
         "previous"
@@ -754,6 +818,8 @@ pub struct UpdaterSpec {
     pub kind: UpdaterKind,
     /// The ensemble's visibility gate (see [`ensemble`]).
     pub visibility_gate: bool,
+    /// Whether the shield also sees the step's observation ([`Belief::grounding`]).
+    pub grounded: bool,
     pub ensemble: Option<Arc<ensemble::EnsembleModel>>,
     pub particle: particle::ParticleConfig,
 }
@@ -763,6 +829,7 @@ impl From<UpdaterKind> for UpdaterSpec {
         UpdaterSpec {
             kind,
             visibility_gate: true,
+            grounded: true,
             ensemble: None,
             particle: particle::ParticleConfig::default(),
         }
@@ -789,11 +856,24 @@ impl UpdaterSpec {
     }
 
     pub fn name(&self) -> &'static str {
-        self.kind.name()
+        match (self.kind, self.grounded) {
+            (UpdaterKind::Ensemble, false) => "ensemble-ungrounded",
+            (UpdaterKind::Particle, false) => "particle-ungrounded",
+            (k, _) => k.name(),
+        }
     }
 
     /// A fresh updater for episodes observed by a sensor with settings `sensor`.
     pub fn build(&self, sensor: &SensorSpec) -> Result<Box<dyn BeliefUpdater>> {
+        let inner = self.build_ungrounded(sensor)?;
+        Ok(if self.grounded && self.kind != UpdaterKind::Previous {
+            Box::new(Grounded::new(inner, sensor))
+        } else {
+            inner
+        })
+    }
+
+    fn build_ungrounded(&self, sensor: &SensorSpec) -> Result<Box<dyn BeliefUpdater>> {
         Ok(match self.kind {
             UpdaterKind::Previous => Box::new(PreviousObservation::new(sensor)),
             UpdaterKind::Ensemble => {

@@ -301,7 +301,8 @@ impl PsTable {
         self.safety_belief(map, belief, weighting).ps
     }
 
-    /// [`PsTable::ps_belief`] with its decisive part ([`Safety`]).
+    /// [`PsTable::ps_belief`] with its decisive part ([`Safety`]); at its worst with the
+    /// belief's grounding, when it has one ([`crate::belief::Belief::grounding`]).
     pub fn safety_belief(
         &self,
         map: &Map,
@@ -324,7 +325,10 @@ impl PsTable {
             },
             |v| out.fold(&v[..4], &v[4..]),
         );
-        out
+        match belief.grounding() {
+            Some(observed) => out.worst(&self.safety_belief(map, observed, weighting)),
+            None => out,
+        }
     }
 
     /// P_S of one pair of a belief as the shield evaluates it, at its worst over where the

@@ -1,6 +1,14 @@
 //! Monte Carlo validation of P_S: from sampled canonical states, the mirror simulator follows
-//! the safest policy (argmax P_S at every 0.1 s step) and the empirical success rate is set
-//! against the predicted value.
+//! a δ-optimal strategy of the table and the empirical success rate is set against the
+//! predicted value less δ.
+//!
+//! The greedy "safest action" (argmax P_S) is not an optimal strategy of a reachability MDP with
+//! end components: standing is a self-loop, so P_S(stand) = V wherever waiting is optimal, and
+//! the greedy ego stands for ever on near ties (docs/checker.md, "The standstill trap"). The
+//! validation's controller is the budget shield started at λ = P_S(s_0) − δ that takes the
+//! fastest action it allows ([`progress_action`]): it spends at most δ of the model's success
+//! probability on progress, so in the model it succeeds with probability ≥ P_S(s_0) − δ, and
+//! a bin is calibrated when its observed success is ≥ its mean P_S − δ − 2 se.
 
 use std::sync::Arc;
 
@@ -10,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::grid::GridState;
 use super::model::{CheckerParams, scene_of};
+use super::shield::{Shield, ShieldKind};
 use super::{PsTable, safest_action};
 use crate::error::Result;
 use crate::map::Map;
@@ -64,16 +73,44 @@ pub struct CalibrationRow {
     pub collision_rate: f64,
     /// Fraction that reached neither goal nor collision within the horizon (failures too).
     pub timeout_rate: f64,
+    /// δ: the success probability the controller may spend on progress ([`progress_action`]).
+    #[serde(default)]
+    pub allowance: f64,
 }
 
 impl CalibrationRow {
-    /// Whether the observed success is at least the predicted P_S minus two standard errors.
+    /// Whether the observed success is at least the predicted P_S minus δ and two standard
+    /// errors.
     pub fn calibrated(&self) -> bool {
-        self.states == 0 || self.empirical >= self.predicted_mean - 2.0 * self.empirical_se
+        self.states == 0
+            || self.empirical >= self.predicted_mean - self.allowance - 2.0 * self.empirical_se
+    }
+
+    /// [`CalibrationRow::calibrated`] with δ = 0: the observed success against P_S itself.
+    pub fn calibrated_without_allowance(&self) -> bool {
+        CalibrationRow {
+            allowance: 0.0,
+            ..*self
+        }
+        .calibrated()
+    }
+
+    pub fn verdict(&self) -> &'static str {
+        if self.calibrated() { "yes" } else { "NO" }
+    }
+
+    pub fn verdict_without_allowance(&self) -> &'static str {
+        if self.calibrated_without_allowance() {
+            "yes"
+        } else {
+            "no"
+        }
     }
 }
 
-/// Runs `episodes` mirror episodes from each of `n_states` random non-terminal grid states.
+/// Runs `episodes` mirror episodes from each of `n_states` random non-terminal grid states,
+/// each following [`progress_action`] with `allowance` δ.
+#[allow(clippy::too_many_arguments)]
 pub fn validate(
     map: &Arc<Map>,
     params: &Params,
@@ -81,6 +118,7 @@ pub fn validate(
     n_states: usize,
     episodes: u32,
     max_steps: u32,
+    allowance: f64,
     seed: u64,
 ) -> Result<Vec<Sample>> {
     let g = &table.grid;
@@ -117,11 +155,12 @@ pub fn validate(
                 )?;
                 let mut held = 0;
                 let mut a = 0;
+                let mut shield = Shield::new(ShieldKind::Budget, predicted - allowance);
                 while !world.outcome().is_terminal() {
                     if held == 0 {
                         let s = world.scene();
                         let ps = table.ps_pair(map, s, s.cars.first(), s.pedestrians.first());
-                        a = safest_action(&ps);
+                        a = progress_action(&mut shield, &ps);
                         held = hold;
                     }
                     held -= 1;
@@ -141,8 +180,27 @@ pub fn validate(
         .collect()
 }
 
+/// The validation's controller: the fastest action that `shield` (a budget shield started at
+/// λ = P_S(s_0) − δ) allows, charged to it. Within the remaining allowance it prefers progress
+/// to the last 1e-4 of P_S, so a standing ego does not stand for ever on a tie that only the
+/// model's interpolation breaks; the budget bounds what that costs (δ in all, in the model).
+pub fn progress_action(shield: &mut Shield, ps: &[f64; 4]) -> usize {
+    let allowed = shield.allowed(ps);
+    let a = (0..4)
+        .rev()
+        .find(|&a| allowed[a])
+        .unwrap_or_else(|| safest_action(ps));
+    shield.commit(ps, a);
+    a
+}
+
 /// Horizon of the Monte Carlo validation's episodes (steps of 0.1 s: 300 s).
 pub const HORIZON_STEPS: u32 = 3000;
+/// δ of the validation's controller ([`progress_action`]), the default of
+/// `safeturn check --validate-allowance`.
+pub const ALLOWANCE: f64 = 1e-3;
+/// Seed of the validation's states and episodes, the default of `safeturn check --validate-seed`.
+pub const SEED: u64 = 7;
 /// Bin edges of predicted P_S of the validation's calibration table.
 pub const BINS: [f64; 6] = [0.0, 0.5, 0.9, 0.99, 0.999, 1.0];
 
@@ -151,35 +209,54 @@ pub const BINS: [f64; 6] = [0.0, 0.5, 0.9, 0.99, 0.999, 1.0];
 pub struct Validation {
     pub states: usize,
     pub episodes: u32,
+    pub allowance: f64,
     /// Wall time of the sampling and the episodes (s).
     pub seconds: f64,
     /// Calibration per bin of [`BINS`].
     pub rows: Vec<CalibrationRow>,
 }
 
-/// Follows the safest policy in the mirror for `episodes` episodes from each of `n_states`
-/// sampled canonical states (horizon [`HORIZON_STEPS`], seed 7) and pools the outcomes into
-/// the bins of [`BINS`].
+/// Follows [`progress_action`] with `allowance` δ in the mirror for `episodes` episodes from
+/// each of `n_states` sampled canonical states (horizon [`HORIZON_STEPS`]) and pools the
+/// outcomes into the bins of [`BINS`].
 pub fn run(
     map: &Arc<Map>,
     params: &Params,
     table: &PsTable,
     n_states: usize,
     episodes: u32,
+    allowance: f64,
+    seed: u64,
 ) -> Result<Validation> {
+    if !(0.0..1.0).contains(&allowance) {
+        return Err(crate::error::Error::InvalidArgument(format!(
+            "--validate-allowance must be in [0, 1), got {allowance}"
+        )));
+    }
     let t0 = std::time::Instant::now();
-    let samples = validate(map, params, table, n_states, episodes, HORIZON_STEPS, 7)?;
-    let rows = calibration(&samples, &BINS);
+    let samples = validate(
+        map,
+        params,
+        table,
+        n_states,
+        episodes,
+        HORIZON_STEPS,
+        allowance,
+        seed,
+    )?;
+    let rows = calibration(&samples, &BINS, allowance);
     Ok(Validation {
         states: n_states,
         episodes,
+        allowance,
         seconds: t0.elapsed().as_secs_f64(),
         rows,
     })
 }
 
-/// Pools samples into bins of predicted P_S.
-pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
+/// Pools samples into bins of predicted P_S; `allowance` is the δ their controller spent
+/// ([`CalibrationRow::calibrated`]).
+pub fn calibration(samples: &[Sample], edges: &[f64], allowance: f64) -> Vec<CalibrationRow> {
     edges
         .windows(2)
         .map(|w| {
@@ -220,6 +297,7 @@ pub fn calibration(samples: &[Sample], edges: &[f64]) -> Vec<CalibrationRow> {
                 } else {
                     0.0
                 },
+                allowance,
             }
         })
         .collect()
@@ -248,19 +326,21 @@ pub fn clustered_se(samples: &[&Sample], p: f64) -> f64 {
 /// The calibration rows as `safeturn check --validate` prints them: a header and one line per
 /// bin.
 pub fn format_rows(rows: &[CalibrationRow]) -> String {
+    let allowance = rows.first().map_or(0.0, |r| r.allowance);
     let mut s = format!(
-        "{:>15} {:>7} {:>12} {:>18} {:>12} {:>10} {:>11}\n",
+        "{:>15} {:>7} {:>12} {:>18} {:>12} {:>10} {:>11} {:>10}\n",
         "predicted P_S",
         "states",
         "mean P_S",
         "success ± se",
         "collisions",
         "timeouts",
-        "calibrated"
+        "calibrated",
+        "strict"
     );
     for r in rows {
         s += &format!(
-            "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4} {:>12.4} {:>10.4} {:>11}\n",
+            "  [{:.3}, {:.3}] {:>7} {:>12.4} {:>10.4} ± {:.4} {:>12.4} {:>10.4} {:>11} {:>10}\n",
             r.lo,
             r.hi,
             r.states,
@@ -269,9 +349,13 @@ pub fn format_rows(rows: &[CalibrationRow]) -> String {
             r.empirical_se,
             r.collision_rate,
             r.timeout_rate,
-            if r.calibrated() { "yes" } else { "NO" }
+            r.verdict(),
+            r.verdict_without_allowance()
         );
     }
+    s += &format!(
+        "calibrated: success >= mean P_S - δ - 2 se, δ = {allowance} (what the controller may spend on progress); strict: >= mean P_S - 2 se\n"
+    );
     s
 }
 
@@ -296,9 +380,10 @@ pub fn reliability_plot(
             .fold(1.0f64, f64::min)
             .clamp(0.0, 0.95);
         let lo = (lo * 20.0).floor() / 20.0;
+        let allowance = rows.first().map_or(0.0, |r| r.allowance);
         let mut chart = ChartBuilder::on(root)
             .caption(
-                "P_S calibration: safest policy in the mirror",
+                format!("P_S calibration in the mirror (progress controller, δ = {allowance})"),
                 ("sans-serif", 22),
             )
             .margin(12)
@@ -422,4 +507,28 @@ pub fn reliability_plot(
     }
     register();
     Ok(both!(stem.to_path_buf(), (720, 520), draw, rows))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Standing scores 1.0 and accelerating 0.9999 at every decision (the standstill trap): the
+    /// greedy controller stands for ever; the validation's goes while its allowance lasts, and
+    /// never spends more than it.
+    #[test]
+    fn the_progress_controller_leaves_a_standstill_within_its_allowance() {
+        let ps = [1.0, 1.0, 1.0, 0.9999];
+        assert_eq!(safest_action(&ps), 2);
+        let mut shield = Shield::new(ShieldKind::Budget, 1.0 - 1e-3);
+        let picks: Vec<usize> = (0..20).map(|_| progress_action(&mut shield, &ps)).collect();
+        let fast = picks.iter().filter(|&&a| a == 3).count();
+        assert!((9..=10).contains(&fast), "{picks:?}");
+        assert!(picks[..fast].iter().all(|&a| a == 3));
+        assert!(picks[fast..].iter().all(|&a| a == 2), "{picks:?}");
+        // Without allowance it is the safest action, the fastest among exact ties.
+        let mut strict = Shield::new(ShieldKind::Budget, 1.0);
+        assert_eq!(progress_action(&mut strict, &ps), 2);
+        assert_eq!(progress_action(&mut strict, &[0.5, 0.9, 0.9, 0.2]), 2);
+    }
 }

@@ -27,12 +27,21 @@ pub struct CheckCmd {
     /// With --export: check the export with stormpy (scripts/setup-storm.sh) and compare.
     #[arg(long, requires = "export")]
     pub storm: bool,
-    /// Monte Carlo validation: follow the safest policy in the mirror from N sampled states.
+    /// Monte Carlo validation: from N sampled states, follow in the mirror the budget shield at
+    /// P_S − δ taking the fastest action it allows (--validate-allowance).
     #[arg(long)]
     pub validate: Option<usize>,
     /// Episodes per sampled state for --validate.
     #[arg(long, default_value_t = 20)]
     pub validate_episodes: u32,
+    /// With --validate: δ, the success probability the validation's controller may spend on
+    /// progress (a budget shield at P_S(s_0) − δ taking the fastest action it allows); a bin
+    /// is calibrated when its success is at least its mean P_S − δ − 2 se.
+    #[arg(long, requires = "validate", default_value_t = validate::ALLOWANCE)]
+    pub validate_allowance: f64,
+    /// With --validate: the seed of the sampled states and their episodes.
+    #[arg(long, requires = "validate", default_value_t = validate::SEED)]
+    pub validate_seed: u64,
     /// With --validate: write the reliability plot to FILE.svg and FILE.png, and its rows to
     /// FILE.json (what `safeturn report --calibration FILE.json` redraws).
     #[arg(long, requires = "validate")]
@@ -68,7 +77,15 @@ impl CheckCmd {
         if let Some(n) = self.validate {
             let map = Arc::new(map);
             let (t, _) = PsTable::load_or_build(&self.table.tables, &map, params, &checker, true)?;
-            let v = validate::run(&map, params, &t, n, self.validate_episodes)?;
+            let v = validate::run(
+                &map,
+                params,
+                &t,
+                n,
+                self.validate_episodes,
+                self.validate_allowance,
+                self.validate_seed,
+            )?;
             print_validation(&v);
             if let Some(stem) = self.validate_plot.as_deref() {
                 for f in validate::reliability_plot(&v.rows, stem)? {
@@ -144,8 +161,8 @@ fn print_storm(
 
 fn print_validation(v: &Validation) {
     println!(
-        "Monte Carlo validation: {} sampled canonical states x {} mirror episodes, safest policy, horizon 300 s ({:.1} s)",
-        v.states, v.episodes, v.seconds
+        "Monte Carlo validation: {} sampled canonical states x {} mirror episodes, the budget shield at P_S - {} taking the fastest action it allows, horizon 300 s ({:.1} s)",
+        v.states, v.episodes, v.allowance, v.seconds
     );
     print!("{}", validate::format_rows(&v.rows));
 }

@@ -35,6 +35,10 @@ pub struct EvalCmd {
     /// observation), ensemble (the RNN ensemble of --models), particle (particle filter).
     #[arg(long, default_value = "previous")]
     pub updater: String,
+    /// The particle filter's and the ensemble's beliefs without the step's observation beside
+    /// them: the shield sees the updater's belief alone (recorded as "<updater>-ungrounded").
+    #[arg(long)]
+    pub ungrounded: bool,
     /// Directory of the trained belief ensemble (safeturn train-belief).
     #[arg(id = "belief_models", long = "belief-models", default_value_os_t = default_models())]
     pub models: PathBuf,
@@ -74,7 +78,12 @@ impl EvalCmd {
         let policies = PolicyKind::parse_list(&self.policy)?;
         let specs = UpdaterKind::parse_list(&self.updater)?
             .into_iter()
-            .map(|k| UpdaterSpec::load(k, &self.models))
+            .map(|k| {
+                UpdaterSpec::load(k, &self.models).map(|s| UpdaterSpec {
+                    grounded: !self.ungrounded,
+                    ..s
+                })
+            })
             .collect::<Result<Vec<_>>>()?;
         if self.episodes == 0 {
             return Err(Error::InvalidArgument(

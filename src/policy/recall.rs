@@ -81,10 +81,12 @@ impl Recall {
         // Each road user's last detection is kept for `horizon` steps, also while the belief
         // still tracks it: a belief may keep an undetected track for a step or two and then
         // drop it (the ensemble does), and the road user must not vanish with it.
+        // The detections as the sensor reported them, when the belief has the sensor's view.
+        let source = belief.grounding().unwrap_or(belief);
         let horizon = self.horizon;
-        let cars = belief.car_tracks();
-        let peds = belief.pedestrian_tracks();
-        let scene = belief.most_likely();
+        let cars = source.car_tracks();
+        let peds = source.pedestrian_tracks();
+        let scene = source.most_likely();
         let seen = |id| cars.iter().any(|t| t.id == id && t.observed);
         let detected: Vec<Car> = scene.cars.iter().filter(|c| seen(c.id)).copied().collect();
         self.cars
@@ -112,11 +114,11 @@ impl Recall {
         }
         // A car missed at this step and recalled still stands where it stood. Without any car
         // nobody holds a crossing, and the scene need not be indexed.
-        let recalled = self.recalled_cars(map, params.dt, belief);
+        let recalled = self.recalled_cars(map, params.dt, source);
         let holders = (!scene.cars.is_empty() || !recalled.is_empty()).then(|| {
             let mut with_recalled = scene.clone();
             with_recalled.cars.extend(recalled);
-            belief.kerb_holders(map, &crate::behavior::SceneIndex::new(map, &with_recalled))
+            source.kerb_holders(map, &crate::behavior::SceneIndex::new(map, &with_recalled))
         });
         self.car_holds.resize(map.crossings.len(), 0);
         for (k, n) in self.car_holds.iter_mut().enumerate() {
@@ -154,8 +156,25 @@ impl Recall {
 
     /// The belief last passed to [`Recall::update`] with the recalled road users added as
     /// certain tracks and the ego's holds ([`Recall::ego_hold_times`]), or `None` when there is
-    /// neither (only needed when deciding).
+    /// neither (only needed when deciding). A grounded belief's grounding
+    /// ([`Belief::grounding`]) is augmented likewise.
     pub fn augment(&self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
+        let Some(observed) = belief.grounding() else {
+            return self.augment_tracks(map, dt, belief);
+        };
+        let observed = self.augment_tracks(map, dt, observed);
+        let tracks = self.augment_tracks(map, dt, belief);
+        match (tracks, observed) {
+            (None, None) => None,
+            (t, o) => {
+                let o =
+                    o.unwrap_or_else(|| belief.grounding().cloned().unwrap_or_else(Belief::empty));
+                Some(t.unwrap_or_else(|| belief.clone()).with_grounding(o))
+            }
+        }
+    }
+
+    fn augment_tracks(&self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
         let holds = self.ego_hold_times(dt);
         let car_holds = self.car_hold_times(dt);
         let held = holds.iter().chain(&car_holds).any(|&t| t > 0.0);

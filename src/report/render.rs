@@ -212,6 +212,7 @@ fn calibration_table(path: &Path, rows: &[crate::checker::validate::CalibrationR
             "collisions",
             "timeouts",
             "calibrated",
+            "strict",
         ]
         .map(String::from)
         .to_vec(),
@@ -228,7 +229,8 @@ fn calibration_table(path: &Path, rows: &[crate::checker::validate::CalibrationR
                     ),
                     format!("{:.4}", r.collision_rate),
                     format!("{:.4}", r.timeout_rate),
-                    if r.calibrated() { "yes" } else { "NO" }.into(),
+                    r.verdict().into(),
+                    r.verdict_without_allowance().into(),
                 ]
             })
             .collect(),
@@ -446,7 +448,7 @@ pub(super) fn html(inputs: &Inputs, figs: &Figures, command_line: &str) -> Strin
         s += &html_figure(
             &figs.calibration,
             "P_S calibration",
-            "Observed success of the safest policy in the mirror against the predicted P_S, per bin (safeturn check --validate N --validate-plot STEM)",
+            "Observed success in the mirror of the validation's controller (the budget shield at P_S − δ taking the fastest action it allows) against the predicted P_S, per bin (safeturn check --validate N --validate-plot STEM)",
         );
         if let Some(Calibration::Rows { path, rows }) = &inputs.calibration {
             s += &html_table(&calibration_table(path, rows));
