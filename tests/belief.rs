@@ -731,9 +731,10 @@ fn detected_road_users_are_never_stray_ensemble_hypotheses() {
     );
 }
 
-/// The updaters that form their own belief (the particle filter here) carry the step's
-/// observation beside it, and the shield takes the worse of the two: an updater that misplaces
-/// or fades a car the sensor sees cannot make the shield forget it.
+/// The updaters that form their own belief (the particle filter here) carry the shield's view
+/// beside it: the step's detections as the sensor reported them, and the updater's tracks of
+/// what it does not detect. An updater that misplaces or fades a car the sensor sees cannot
+/// make the shield forget it.
 #[test]
 fn a_grounded_belief_keeps_what_the_sensor_sees() {
     use safeturn::belief::Track;
@@ -743,23 +744,35 @@ fn a_grounded_belief_keeps_what_the_sensor_sees() {
     let mut u = UpdaterSpec::from(UpdaterKind::Particle)
         .build(&SensorSpec::EVALUATION)
         .unwrap();
+    let mut hidden_kept = 0;
     for o in &eps[0].observations {
         u.update(&m, o);
-        let g = u
-            .belief()
-            .grounding()
-            .expect("a particle belief is grounded");
-        assert_eq!(g.most_likely(), &o.scene);
-        assert!(g.grounding().is_none());
+        let b = u.belief();
+        let view = b.grounding().expect("a particle belief is grounded");
+        assert!(view.grounding().is_none());
+        // Every detection, where the sensor put it.
+        for c in &o.scene.cars {
+            let t = view.car_tracks().iter().find(|t| t.id == c.id).unwrap();
+            assert!(t.observed && t.hyps == vec![Some(*c)]);
+        }
+        for p in &o.scene.pedestrians {
+            let t = view.pedestrian_tracks().iter().find(|t| t.id == p.id).unwrap();
+            assert!(t.observed && t.hyps == vec![Some(*p)]);
+        }
+        // The updater's tracks of what is not detected, and none of those that are.
+        for t in b.car_tracks() {
+            let kept = view.car_tracks().iter().any(|v| v == t);
+            assert_eq!(kept, !t.observed, "track {}", t.id);
+            hidden_kept += usize::from(kept);
+        }
+        assert_eq!(view.most_likely().ego, o.scene.ego);
     }
+    assert!(hidden_kept > 0, "the particle filter's hidden tracks reach the view");
     let mut previous = UpdaterSpec::from(UpdaterKind::Previous)
         .build(&SensorSpec::EVALUATION)
         .unwrap();
     previous.update(&m, &eps[0].observations[0]);
-    assert!(
-        previous.belief().grounding().is_none(),
-        "the observation is its own ground"
-    );
+    assert!(previous.belief().grounding().is_none(), "the observation is its own view");
 
     let params = Params::default();
     let checker = CheckerParams {
@@ -809,11 +822,9 @@ fn a_grounded_belief_keeps_what_the_sensor_sees() {
         );
         let alone = table.ps_belief(&m, &faded, Qmdp::Presence);
         let sensor = table.ps_belief(&m, &observed, Qmdp::Presence);
-        let grounded = table.ps_belief(&m, &faded.clone().with_grounding(observed), Qmdp::Presence);
-        for a in 0..4 {
-            assert_eq!(grounded[a], alone[a].min(sensor[a]), "{r}: {grounded:?}");
-        }
-        found |= (0..4).any(|a| grounded[a] < alone[a] - 0.01);
+        let grounded = faded.clone().with_grounding(observed);
+        assert_eq!(table.ps_belief(&m, &grounded, Qmdp::Presence), sensor);
+        found |= (0..4).any(|a| sensor[a] < alone[a] - 0.01);
     }
     assert!(found, "no car route made the faded car matter");
 }

@@ -76,8 +76,7 @@ pub struct Belief {
     ego_holds: Vec<f64>,
     /// Per crossing, how long (s) cars standing on it have held them (empty: unknown).
     car_holds: Vec<f64>,
-    /// The sensor's own view of the step (the previous-observation belief) beside a belief
-    /// that an updater formed: the shield takes the worse of the two ([`Belief::grounding`]).
+    /// The shield's view beside a belief that an updater formed ([`Belief::grounding`]).
     grounding: Option<Box<Belief>>,
 }
 
@@ -223,17 +222,18 @@ impl Belief {
         self.ped_sigma
     }
 
-    /// The belief with the sensor's own view of the step beside it ([`Belief::grounding`]).
+    /// The belief with the shield's view beside it ([`Belief::grounding`]).
     pub fn with_grounding(mut self, observed: Belief) -> Self {
         self.grounding = Some(Box::new(observed));
         self
     }
 
-    /// The previous-observation belief of the step an updater's belief was formed from: each
-    /// detection where the sensor put it, give or take its noise. The shield evaluates both and
-    /// takes the worse ([`crate::checker::PsTable::safety_belief`]), so a learned or sampled
-    /// belief may add road users the sensor does not see, but cannot move a detected one
-    /// beyond the sensor's noise or drop it (docs/belief.md, "Grounding").
+    /// The shield's view of a belief an updater formed ([`Grounded`]): the step's detections
+    /// where the sensor put them, with the sensor's noise margin, and the updater's tracks of
+    /// the road users not detected at this step (occluded, missed, hidden). The shield
+    /// evaluates this view instead of the updater's belief
+    /// ([`crate::checker::PsTable::safety_belief`]): an updater adds what the sensor does not
+    /// see, but cannot move a detected road user or fade it out (docs/belief.md, "Grounding").
     pub fn grounding(&self) -> Option<&Belief> {
         self.grounding.as_deref()
     }
@@ -709,8 +709,8 @@ impl PreviousObservation {
     }
 }
 
-/// An updater's belief with the step's previous-observation belief as its grounding
-/// ([`Belief::grounding`]).
+/// An updater's belief with the shield's view of it: the step's detections, and the updater's
+/// tracks of what it does not detect ([`Belief::grounding`]).
 pub struct Grounded {
     inner: Box<dyn BeliefUpdater>,
     observed: PreviousObservation,
@@ -741,11 +741,31 @@ impl BeliefUpdater for Grounded {
     fn update(&mut self, map: &Map, observation: &Observation) {
         self.inner.update(map, observation);
         self.observed.update(map, observation);
-        self.belief = self
-            .inner
-            .belief()
-            .clone()
-            .with_grounding(self.observed.belief().clone());
+        let inner = self.inner.belief();
+        let seen = self.observed.belief();
+        // The detections as the sensor reports them; the updater's tracks of everything else.
+        let mut cars = seen.car_tracks().to_vec();
+        cars.extend(inner.car_tracks().iter().filter(|t| !t.observed).cloned());
+        let mut peds = seen.pedestrian_tracks().to_vec();
+        peds.extend(
+            inner
+                .pedestrian_tracks()
+                .iter()
+                .filter(|t| !t.observed)
+                .cloned(),
+        );
+        let scene = seen.most_likely();
+        let view = Belief::from_tracks(
+            map,
+            scene.step,
+            scene.ego,
+            scene.obstacles.clone(),
+            cars,
+            peds,
+            inner.threshold(),
+        )
+        .with_ped_noise(seen.ped_noise());
+        self.belief = inner.clone().with_grounding(view);
     }
 
     fn belief(&self) -> &Belief {

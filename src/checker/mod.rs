@@ -301,14 +301,17 @@ impl PsTable {
         self.safety_belief(map, belief, weighting).ps
     }
 
-    /// [`PsTable::ps_belief`] with its decisive part ([`Safety`]); at its worst with the
-    /// belief's grounding, when it has one ([`crate::belief::Belief::grounding`]).
+    /// [`PsTable::ps_belief`] with its decisive part ([`Safety`]); of the belief's shield view
+    /// when it has one ([`crate::belief::Belief::grounding`]).
     pub fn safety_belief(
         &self,
         map: &Map,
         belief: &crate::belief::Belief,
         weighting: crate::belief::Qmdp,
     ) -> Safety {
+        if let Some(view) = belief.grounding() {
+            return self.safety_belief(map, view, weighting);
+        }
         let scene = belief.most_likely();
         let idx = crate::behavior::SceneIndex::new(map, scene);
         let holds = belief.kerb_holds(map, &idx);
@@ -325,10 +328,7 @@ impl PsTable {
             },
             |v| out.fold(&v[..4], &v[4..]),
         );
-        match belief.grounding() {
-            Some(observed) => out.worst(&self.safety_belief(map, observed, weighting)),
-            None => out,
-        }
+        out
     }
 
     /// P_S of one pair of a belief as the shield evaluates it, at its worst over where the

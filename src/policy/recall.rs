@@ -114,7 +114,7 @@ impl Recall {
         }
         // A car missed at this step and recalled still stands where it stood. Without any car
         // nobody holds a crossing, and the scene need not be indexed.
-        let recalled = self.recalled_cars(map, params.dt, source);
+        let recalled = self.recalled_cars(map, params.dt, source, belief.grounding().is_some());
         let holders = (!scene.cars.is_empty() || !recalled.is_empty()).then(|| {
             let mut with_recalled = scene.clone();
             with_recalled.cars.extend(recalled);
@@ -145,11 +145,18 @@ impl Recall {
     /// The cars recalled and not detected at the last step, advanced to it; a road user the
     /// belief still tracks (at any presence) is the belief's to weigh. Entries of age 0 are
     /// that step's detections, which the belief holds itself.
-    fn recalled_cars(&self, map: &Map, dt: f64, belief: &Belief) -> Vec<Car> {
-        let tracked = belief.car_tracks();
+    /// In a shield view ([`Belief::grounding`]) a road user counts as tracked only when detected
+    /// at this step: an updater's coasting track of it does not replace its last detection.
+    fn recalled_cars(&self, map: &Map, dt: f64, belief: &Belief, view: bool) -> Vec<Car> {
+        let tracked = |id| {
+            belief
+                .car_tracks()
+                .iter()
+                .any(|t| t.id == id && (t.observed || !view))
+        };
         self.cars
             .iter()
-            .filter(|e| e.1 > 0 && !tracked.iter().any(|t| t.id == e.0.id))
+            .filter(|e| e.1 > 0 && !tracked(e.0.id))
             .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
             .collect()
     }
@@ -160,10 +167,10 @@ impl Recall {
     /// ([`Belief::grounding`]) is augmented likewise.
     pub fn augment(&self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
         let Some(observed) = belief.grounding() else {
-            return self.augment_tracks(map, dt, belief);
+            return self.augment_tracks(map, dt, belief, false);
         };
-        let observed = self.augment_tracks(map, dt, observed);
-        let tracks = self.augment_tracks(map, dt, belief);
+        let observed = self.augment_tracks(map, dt, observed, true);
+        let tracks = self.augment_tracks(map, dt, belief, false);
         match (tracks, observed) {
             (None, None) => None,
             (t, o) => {
@@ -174,16 +181,21 @@ impl Recall {
         }
     }
 
-    fn augment_tracks(&self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
+    fn augment_tracks(&self, map: &Map, dt: f64, belief: &Belief, view: bool) -> Option<Belief> {
         let holds = self.ego_hold_times(dt);
         let car_holds = self.car_hold_times(dt);
         let held = holds.iter().chain(&car_holds).any(|&t| t > 0.0);
-        let recalled_cars = self.recalled_cars(map, dt, belief);
-        let tracked = belief.pedestrian_tracks();
+        let recalled_cars = self.recalled_cars(map, dt, belief, view);
+        let tracked = |id| {
+            belief
+                .pedestrian_tracks()
+                .iter()
+                .any(|t| t.id == id && (t.observed || !view))
+        };
         let recalled_peds: Vec<Pedestrian> = self
             .pedestrians
             .iter()
-            .filter(|e| e.1 > 0 && !tracked.iter().any(|t| t.id == e.0.id))
+            .filter(|e| e.1 > 0 && !tracked(e.0.id))
             .map(|&(p, age)| advance_pedestrian(map, p, dt * f64::from(age)))
             .collect();
         if recalled_cars.is_empty() && recalled_peds.is_empty() {
@@ -203,10 +215,23 @@ impl Recall {
                 observed: false,
             }
         }
-        let mut cars: Vec<Track<Car>> = belief.car_tracks().to_vec();
-        cars.extend(recalled_cars.into_iter().map(|c| certain(c.id, c)));
-        let mut peds: Vec<Track<Pedestrian>> = belief.pedestrian_tracks().to_vec();
-        peds.extend(recalled_peds.into_iter().map(|p| certain(p.id, p)));
+        // In a shield view a recalled detection replaces the updater's coasting track of it.
+        let recalled_id = |id| recalled_cars.iter().any(|c| c.id == id);
+        let mut cars: Vec<Track<Car>> = belief
+            .car_tracks()
+            .iter()
+            .filter(|t| !(view && recalled_id(t.id)))
+            .cloned()
+            .collect();
+        cars.extend(recalled_cars.iter().map(|c| certain(c.id, *c)));
+        let recalled_id = |id| recalled_peds.iter().any(|p| p.id == id);
+        let mut peds: Vec<Track<Pedestrian>> = belief
+            .pedestrian_tracks()
+            .iter()
+            .filter(|t| !(view && recalled_id(t.id)))
+            .cloned()
+            .collect();
+        peds.extend(recalled_peds.iter().map(|p| certain(p.id, *p)));
         Some(
             Belief::from_tracks(
                 map,

@@ -149,7 +149,19 @@ impl DecomposedQ {
 
     /// Fused Q and P_S over a belief: QMDP over each track's hypotheses, min over the pairs
     /// (P_S with its decisive part, [`Safety`]).
+    /// A grounded belief's P_S is its shield view's ([`Belief::grounding`]), its Q the belief's.
     pub fn values(&self, map: &Map, belief: &Belief) -> ([f32; 4], Safety) {
+        match (&self.table, belief.grounding()) {
+            (Some(t), Some(view)) => (
+                self.fused(map, belief, false).0,
+                t.safety_belief(map, view, self.qmdp),
+            ),
+            _ => self.fused(map, belief, true),
+        }
+    }
+
+    /// Fused Q and, with `shield`, P_S over the pairs of `belief`.
+    fn fused(&self, map: &Map, belief: &Belief, shield: bool) -> ([f32; 4], Safety) {
         let scene = belief.most_likely();
         let ego = &scene.ego;
         let mut q = [f64::INFINITY; 4];
@@ -165,7 +177,7 @@ impl DecomposedQ {
             |c, p| {
                 let qa = self.net.q(&features(map, ego, c, p));
                 let (worst, nominal) = match (&self.table, &idx) {
-                    (Some(t), Some(idx)) => t.ps_pair_belief(map, belief, idx, c, p),
+                    (Some(t), Some(idx)) if shield => t.ps_pair_belief(map, belief, idx, c, p),
                     _ => ([1.0; 4], [1.0; 4]),
                 };
                 let mut v = [0.0; 12];
