@@ -338,7 +338,8 @@ fn observation_stream(
 /// Update cost per step on a scene of `n` cars (for each `n` of `cars`, the first `n` of
 /// [`crowded_scene`]'s) and 1 pedestrian driving through the junction (both buildings),
 /// observed by the evaluation sensor, one thread, for each updater of `kinds` (their models
-/// in `models`). Every updater sees the same observations.
+/// in `models`; `grounded`: with the shield's view, [`crate::belief::Grounded`]). Every updater
+/// sees the same observations.
 pub fn updater(
     map: &Arc<Map>,
     params: &Params,
@@ -347,6 +348,7 @@ pub fn updater(
     cars: &[usize],
     steps: u32,
     episodes: u32,
+    grounded: bool,
 ) -> Result<UpdaterReport> {
     if steps == 0 || episodes == 0 {
         return Err(Error::InvalidArgument(
@@ -372,7 +374,10 @@ pub fn updater(
     }
     let mut rows = Vec::new();
     for &k in kinds {
-        let spec = UpdaterSpec::load(k, models)?;
+        let spec = UpdaterSpec {
+            grounded,
+            ..UpdaterSpec::load(k, models)?
+        };
         let mut upd = spec.build(&SensorSpec::EVALUATION)?;
         // One unmeasured episode first, so the first car count does not pay the warm-up.
         upd.reset(0);
@@ -395,7 +400,7 @@ pub fn updater(
             let cpu = thread_cpu_seconds().zip(cpu0).map(|(b, a)| b - a);
             let calls = f64::from(steps) * f64::from(episodes);
             rows.push(UpdaterRow {
-                updater: k.name().to_string(),
+                updater: spec.name().to_string(),
                 n_cars: *n as u32,
                 n_pedestrians: base.pedestrians.len() as u32,
                 update_us: ns(1e6 * wall / calls),

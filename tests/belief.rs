@@ -756,7 +756,11 @@ fn a_grounded_belief_keeps_what_the_sensor_sees() {
             assert!(t.observed && t.hyps == vec![Some(*c)]);
         }
         for p in &o.scene.pedestrians {
-            let t = view.pedestrian_tracks().iter().find(|t| t.id == p.id).unwrap();
+            let t = view
+                .pedestrian_tracks()
+                .iter()
+                .find(|t| t.id == p.id)
+                .unwrap();
             assert!(t.observed && t.hyps == vec![Some(*p)]);
         }
         // The updater's tracks of what is not detected, and none of those that are.
@@ -767,12 +771,18 @@ fn a_grounded_belief_keeps_what_the_sensor_sees() {
         }
         assert_eq!(view.most_likely().ego, o.scene.ego);
     }
-    assert!(hidden_kept > 0, "the particle filter's hidden tracks reach the view");
+    assert!(
+        hidden_kept > 0,
+        "the particle filter's hidden tracks reach the view"
+    );
     let mut previous = UpdaterSpec::from(UpdaterKind::Previous)
         .build(&SensorSpec::EVALUATION)
         .unwrap();
     previous.update(&m, &eps[0].observations[0]);
-    assert!(previous.belief().grounding().is_none(), "the observation is its own view");
+    assert!(
+        previous.belief().grounding().is_none(),
+        "the observation is its own view"
+    );
 
     let params = Params::default();
     let checker = CheckerParams {

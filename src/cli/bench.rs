@@ -199,6 +199,10 @@ pub struct UpdaterCmd {
     pub steps: u32,
     #[arg(long, default_value_t = 5)]
     pub episodes: u32,
+    /// Time the particle filter and the ensemble without the shield's view beside their
+    /// belief (`eval --ungrounded`; rows named "<updater>-ungrounded").
+    #[arg(long)]
+    pub ungrounded: bool,
     /// Also write the report as JSON to FILE, the file `safeturn report --bench-updater`
     /// reads (docs/report.md, "Bench JSON").
     #[arg(long, value_name = "FILE")]
@@ -223,6 +227,7 @@ impl UpdaterCmd {
             &cars,
             self.steps,
             self.episodes,
+            !self.ungrounded,
         )?;
         r.note = self.note;
         print_updater(&r);
