@@ -340,6 +340,7 @@ fn observation_stream(
 /// observed by the evaluation sensor, one thread, for each updater of `kinds` (their models
 /// in `models`; `grounded`: with the shield's view, [`crate::belief::Grounded`]). Every updater
 /// sees the same observations.
+#[allow(clippy::too_many_arguments)]
 pub fn updater(
     map: &Arc<Map>,
     params: &Params,
