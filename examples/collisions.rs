@@ -92,13 +92,6 @@ fn main() -> safeturn::Result<()> {
             let augmented = recall.augment(&map, params.dt, v.belief);
             let ps = table.ps_belief(&map, augmented.as_ref().unwrap_or(v.belief), qmdp);
             let mask = safe_actions(&ps, table.meta.checker.threshold); // λ-set, for reference
-            // A grounded belief's observation alone, when it has one.
-            let observed = augmented
-                .as_ref()
-                .unwrap_or(v.belief)
-                .grounding()
-                .map(|g| format!(" (observed {:.3?})", table.ps_belief(&map, g, qmdp)))
-                .unwrap_or_default();
             let cars: Vec<String> = v
                 .truth
                 .cars
@@ -172,7 +165,7 @@ fn main() -> safeturn::Result<()> {
                 }))
                 .collect();
             log.push(format!(
-                "  step {:>3} ego s {:.2} v {:.2} | rule {} act {} | P_S {:.3?}{observed} safe {:?} | cars {:?} peds {:?} | tracks {:?}",
+                "  step {:>3} ego s {:.2} v {:.2} | rule {} act {} | P_S {:.3?} safe {:?} | cars {:?} peds {:?} | tracks {:?}",
                 v.truth.step, v.truth.ego.s, v.truth.ego.speed, rule, v.action, ps, mask,
                 cars, peds, tracks
             ));

@@ -195,6 +195,31 @@ impl Belief {
         }
     }
 
+    /// This belief with other tracks: the same step, ego, obstacles, presence threshold, noise
+    /// and holds; no grounding.
+    pub fn retracked(
+        &self,
+        map: &Map,
+        cars: Vec<Track<Car>>,
+        pedestrians: Vec<Track<Pedestrian>>,
+    ) -> Self {
+        let s = &self.scene;
+        Belief {
+            ped_sigma: self.ped_sigma,
+            ego_holds: self.ego_holds.clone(),
+            car_holds: self.car_holds.clone(),
+            ..Belief::from_tracks(
+                map,
+                s.step,
+                s.ego,
+                s.obstacles.clone(),
+                cars,
+                pedestrians,
+                self.threshold,
+            )
+        }
+    }
+
     /// A belief with no road user and the ego at the origin (before the first update).
     pub fn empty() -> Self {
         Belief::new(Scene {
@@ -754,17 +779,10 @@ impl BeliefUpdater for Grounded {
                 .filter(|t| !t.observed)
                 .cloned(),
         );
-        let scene = seen.most_likely();
-        let view = Belief::from_tracks(
-            map,
-            scene.step,
-            scene.ego,
-            scene.obstacles.clone(),
-            cars,
-            peds,
-            inner.threshold(),
-        )
-        .with_ped_noise(seen.ped_noise());
+        // The updater's belief is formed on the observation's step, ego and obstacles.
+        let view = inner
+            .retracked(map, cars, peds)
+            .with_ped_noise(seen.ped_noise());
         self.belief = inner.clone().with_grounding(view);
     }
 

@@ -22,7 +22,7 @@
 use crate::belief::{Belief, Track};
 use crate::map::Map;
 use crate::params::Params;
-use crate::scene::{Car, OnCrossing, Pedestrian};
+use crate::scene::{Car, EntityId, OnCrossing, Pedestrian};
 
 #[derive(Debug, Clone, Default)]
 pub struct Recall {
@@ -142,21 +142,13 @@ impl Recall {
         hold_times(&self.car_holds, dt)
     }
 
-    /// The cars recalled and not detected at the last step, advanced to it; a road user the
-    /// belief still tracks (at any presence) is the belief's to weigh. Entries of age 0 are
-    /// that step's detections, which the belief holds itself.
-    /// In a shield view ([`Belief::grounding`]) a road user counts as tracked only when detected
-    /// at this step: an updater's coasting track of it does not replace its last detection.
+    /// The cars recalled and not detected at the last step, advanced to it, of which `belief`
+    /// keeps no track ([`is_tracked`]). Entries of age 0 are that step's detections, which the
+    /// belief holds itself.
     fn recalled_cars(&self, map: &Map, dt: f64, belief: &Belief, view: bool) -> Vec<Car> {
-        let tracked = |id| {
-            belief
-                .car_tracks()
-                .iter()
-                .any(|t| t.id == id && (t.observed || !view))
-        };
         self.cars
             .iter()
-            .filter(|e| e.1 > 0 && !tracked(e.0.id))
+            .filter(|e| e.1 > 0 && !is_tracked(belief.car_tracks(), e.0.id, view))
             .filter_map(|&(c, age)| advance_car(map, c, dt * f64::from(age)))
             .collect()
     }
@@ -166,19 +158,20 @@ impl Recall {
     /// neither (only needed when deciding). A grounded belief's grounding
     /// ([`Belief::grounding`]) is augmented likewise.
     pub fn augment(&self, map: &Map, dt: f64, belief: &Belief) -> Option<Belief> {
-        let Some(observed) = belief.grounding() else {
+        let Some(view) = belief.grounding() else {
             return self.augment_tracks(map, dt, belief, false);
         };
-        let observed = self.augment_tracks(map, dt, observed, true);
+        let augmented_view = self.augment_tracks(map, dt, view, true);
         let tracks = self.augment_tracks(map, dt, belief, false);
-        match (tracks, observed) {
-            (None, None) => None,
-            (t, o) => {
-                let o =
-                    o.unwrap_or_else(|| belief.grounding().cloned().unwrap_or_else(Belief::empty));
-                Some(t.unwrap_or_else(|| belief.clone()).with_grounding(o))
-            }
+        if tracks.is_none() && augmented_view.is_none() {
+            return None;
         }
+        let view = augmented_view.unwrap_or_else(|| view.clone());
+        Some(
+            tracks
+                .unwrap_or_else(|| belief.clone())
+                .with_grounding(view),
+        )
     }
 
     fn augment_tracks(&self, map: &Map, dt: f64, belief: &Belief, view: bool) -> Option<Belief> {
@@ -186,16 +179,10 @@ impl Recall {
         let car_holds = self.car_hold_times(dt);
         let held = holds.iter().chain(&car_holds).any(|&t| t > 0.0);
         let recalled_cars = self.recalled_cars(map, dt, belief, view);
-        let tracked = |id| {
-            belief
-                .pedestrian_tracks()
-                .iter()
-                .any(|t| t.id == id && (t.observed || !view))
-        };
         let recalled_peds: Vec<Pedestrian> = self
             .pedestrians
             .iter()
-            .filter(|e| e.1 > 0 && !tracked(e.0.id))
+            .filter(|e| e.1 > 0 && !is_tracked(belief.pedestrian_tracks(), e.0.id, view))
             .map(|&(p, age)| advance_pedestrian(map, p, dt * f64::from(age)))
             .collect();
         if recalled_cars.is_empty() && recalled_peds.is_empty() {
@@ -206,47 +193,44 @@ impl Recall {
                     .with_car_holds(car_holds)
             });
         }
-        let scene = belief.most_likely();
-        fn certain<T>(id: crate::scene::EntityId, x: T) -> Track<T> {
-            Track {
-                id,
-                presence: 1.0,
-                hyps: vec![Some(x)],
-                observed: false,
-            }
-        }
-        // In a shield view a recalled detection replaces the updater's coasting track of it.
-        let recalled_id = |id| recalled_cars.iter().any(|c| c.id == id);
-        let mut cars: Vec<Track<Car>> = belief
-            .car_tracks()
-            .iter()
-            .filter(|t| !(view && recalled_id(t.id)))
-            .cloned()
-            .collect();
-        cars.extend(recalled_cars.iter().map(|c| certain(c.id, *c)));
-        let recalled_id = |id| recalled_peds.iter().any(|p| p.id == id);
-        let mut peds: Vec<Track<Pedestrian>> = belief
-            .pedestrian_tracks()
-            .iter()
-            .filter(|t| !(view && recalled_id(t.id)))
-            .cloned()
-            .collect();
-        peds.extend(recalled_peds.iter().map(|p| certain(p.id, *p)));
+        let cars = with_recalled(belief.car_tracks(), &recalled_cars, |c| c.id, view);
+        let peds = with_recalled(belief.pedestrian_tracks(), &recalled_peds, |p| p.id, view);
         Some(
-            Belief::from_tracks(
-                map,
-                scene.step,
-                scene.ego,
-                scene.obstacles.clone(),
-                cars,
-                peds,
-                belief.threshold(),
-            )
-            .with_ped_noise(belief.ped_noise())
-            .with_ego_holds(holds)
-            .with_car_holds(car_holds),
+            belief
+                .retracked(map, cars, peds)
+                .with_ego_holds(holds)
+                .with_car_holds(car_holds),
         )
     }
+}
+
+/// Whether `tracks` hold road user `id`, at any presence; in a shield view
+/// ([`Belief::grounding`]) only a track detected at this step counts, since an updater's
+/// coasting track of a road user does not replace its last detection.
+fn is_tracked<T>(tracks: &[Track<T>], id: EntityId, view: bool) -> bool {
+    tracks.iter().any(|t| t.id == id && (t.observed || !view))
+}
+
+/// `tracks` with the `recalled` road users added as certain tracks; in a shield view a
+/// recalled detection replaces the updater's coasting track of it.
+fn with_recalled<T: Copy>(
+    tracks: &[Track<T>],
+    recalled: &[T],
+    id: impl Fn(&T) -> EntityId,
+    view: bool,
+) -> Vec<Track<T>> {
+    let is_recalled = |i| recalled.iter().any(|r| id(r) == i);
+    tracks
+        .iter()
+        .filter(|t| !(view && is_recalled(t.id)))
+        .cloned()
+        .chain(recalled.iter().map(|&r| Track {
+            id: id(&r),
+            presence: 1.0,
+            hyps: vec![Some(r)],
+            observed: false,
+        }))
+        .collect()
 }
 
 fn hold_times(steps: &[u32], dt: f64) -> Vec<f64> {
