@@ -594,7 +594,7 @@ pub fn belief_svg(map: &Map, frames: &[BeliefFrame], title: &str) -> String {
             let gx = pw + 12.0 + 46.0 * k as f64;
             let (gy, gh) = (TITLE_H + 40.0, ph - 120.0);
             let fill = t.presence.clamp(0.0, 1.0) * gh;
-            let label = if crate::belief::ensemble::is_hidden_tracker(t.id) {
+            let label = if crate::belief::is_hidden(t.id) {
                 "hid.".to_string()
             } else if is_phantom(t.id) {
                 "phantom".to_string()

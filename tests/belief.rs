@@ -838,3 +838,147 @@ fn a_grounded_belief_keeps_what_the_sensor_sees() {
     }
     assert!(found, "no car route made the faded car matter");
 }
+
+/// Safe rule-based in scenario b with the particle filter: its hidden tracks believe in cars
+/// behind the building (the shield weighs them), and the rule acts on the detected road users
+/// only. Acting on the hidden tracks would hold the rule back.
+#[test]
+fn the_rule_acts_on_detected_road_users_not_on_hidden_tracks() {
+    use safeturn::belief::is_hidden;
+    use safeturn::checker::{CheckerParams, Resolution, build_table, shield::ShieldKind};
+    use safeturn::eval::{Controller, run_episode};
+    use safeturn::policy::{Policy, RuleBased, SafeRuleBased};
+    use safeturn::scene::Outcome;
+    use safeturn::sensor::Sensor;
+    use safeturn::world::MirrorWorld;
+    let m = map();
+    let params = Params::default();
+    let checker = CheckerParams {
+        res: Resolution::COARSE,
+        ..CheckerParams::default()
+    };
+    let (table, _) = build_table(&m, &params, &checker, false).unwrap();
+    let mut policy = SafeRuleBased::new(Arc::new(table), Qmdp::default(), ShieldKind::default());
+    let sc = safeturn::scenario::Scenario::get("b").unwrap();
+    let mut w = MirrorWorld::new(m.clone(), params.clone(), sc.clone());
+    let mut sensor = Sensor::new(sc.sensor).unwrap();
+    let mut upd = UpdaterSpec::from(UpdaterKind::Particle)
+        .build(&sc.sensor)
+        .unwrap();
+    let rule_on = |scene: &Scene| {
+        use safeturn::behavior::{Agent, SceneIndex, driver_accel};
+        let idx = SceneIndex::new(&m, scene);
+        params.nearest_action(driver_accel(
+            &m,
+            &params,
+            &params.ego,
+            scene,
+            &idx,
+            Agent::Ego,
+        ))
+    };
+    let mut believed = 0;
+    for ep in 0..10 {
+        let ctl = Controller {
+            sensor: &mut sensor,
+            updater: upd.as_mut(),
+            policy: &mut policy,
+        };
+        let seed = safeturn::seed::episode_seed(1, "b", ep);
+        let (outcome, _) = run_episode(&mut w, ctl, &params, seed, |v| {
+            let ml = v.belief.most_likely();
+            let detected = v.belief.detected();
+            assert!(detected.cars.iter().all(|c| !is_hidden(c.id)));
+            assert_eq!(
+                detected.cars.len() + ml.cars.iter().filter(|c| is_hidden(c.id)).count(),
+                ml.cars.len()
+            );
+            believed += usize::from(detected.cars.len() < ml.cars.len());
+            assert_eq!(RuleBased.act(&m, &params, v.belief), rule_on(&detected));
+        })
+        .unwrap();
+        assert_eq!(outcome, Outcome::Goal, "episode {ep}");
+    }
+    assert!(
+        believed > 0,
+        "the hidden tracks enter the most likely scene"
+    );
+
+    // As the filter holds a hidden track that stood long out of sight (b, seed 1, episode 4):
+    // slow particles 18 m east of the junction. On them the rule would wait for ever.
+    let ego = &m.routes[m.ego_route];
+    let (pos, heading) = ego.pose(41.0);
+    let ego = safeturn::scene::EgoState {
+        s: 41.0,
+        speed: 0.0,
+        pos,
+        heading,
+    };
+    let car_at = |route: &str, id, x: f64, speed: f64| {
+        let r = &m.routes[m.route_by_id(route).expect("route")];
+        let s = (0..1500)
+            .map(|k| k as f64 * 0.1)
+            .min_by(|a, b| {
+                let d = |s: f64| (r.pose(s).0.x - x).abs();
+                d(*a).total_cmp(&d(*b))
+            })
+            .unwrap();
+        let (pos, heading) = r.pose(s);
+        Some(Car {
+            id,
+            pos,
+            heading,
+            speed,
+            route: None,
+        })
+    };
+    let track = |route: &str, id, presence, hyps: [(f64, f64); 5]| safeturn::belief::Track {
+        id,
+        presence,
+        hyps: hyps.iter().map(|&(x, v)| car_at(route, id, x, v)).collect(),
+        observed: false,
+    };
+    let east = safeturn::belief::particle::HIDDEN_CAR_ID;
+    let hidden = vec![
+        track(
+            "EW",
+            east,
+            0.74,
+            [
+                (18.0, 1.0),
+                (17.0, 0.0),
+                (19.0, 0.0),
+                (17.0, 4.0),
+                (27.0, 3.0),
+            ],
+        ),
+        track(
+            "WE",
+            east + 1,
+            0.6,
+            [
+                (30.0, 1.0),
+                (25.0, 1.0),
+                (30.0, 0.0),
+                (31.0, 0.0),
+                (23.0, 0.0),
+            ],
+        ),
+    ];
+    let b = Belief::from_tracks(&m, 0, ego, vec![], hidden, vec![], PRESENCE_THRESHOLD);
+    assert_eq!(b.most_likely().cars.len(), 2);
+    assert!(b.detected().cars.is_empty());
+    let empty = Belief::new(b.detected().into_owned());
+    assert_eq!(
+        RuleBased.act(&m, &params, &b),
+        RuleBased.act(&m, &params, &empty)
+    );
+    assert_eq!(
+        rule_on(b.detected().as_ref()),
+        RuleBased.act(&m, &params, &b)
+    );
+    assert!(
+        rule_on(b.most_likely()) < RuleBased.act(&m, &params, &empty),
+        "on the hidden tracks the rule would wait"
+    );
+}

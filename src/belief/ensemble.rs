@@ -48,18 +48,14 @@ pub const FORMAT_VERSION_VARIANT: u32 = 2;
 const MAGIC: &[u8; 8] = b"STBELIEF";
 
 /// Ids of the hidden-entity trackers: cars from here, pedestrians from `HIDDEN_PED_ID`.
-pub const HIDDEN_CAR_ID: EntityId = 4_000_000_000;
-pub const HIDDEN_PED_ID: EntityId = 4_100_000_000;
+pub const HIDDEN_CAR_ID: EntityId = super::HIDDEN_ID_BASE;
+pub const HIDDEN_PED_ID: EntityId = super::HIDDEN_ID_BASE + 100_000_000;
 
 /// Consecutive misses after which a lost track's hypotheses in plain sight are dropped.
 pub const LOST_GATE_MISSES: u32 = 3;
 
 /// Detections after which a track is confirmed (kept while lost and out of sight).
 pub const CONFIRM_HITS: u32 = 3;
-
-pub fn is_hidden_tracker(id: EntityId) -> bool {
-    id >= HIDDEN_CAR_ID
-}
 
 /// What a model file was trained with, and its integrity data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -560,7 +556,7 @@ impl BeliefUpdater for EnsembleUpdater {
         }
         let thr = self.threshold;
         self.trackers.retain(|t| {
-            t.observed || t.hidden.is_some() || t.presence > thr || is_hidden_tracker(t.id)
+            t.observed || t.hidden.is_some() || t.presence > thr || super::is_hidden(t.id)
         });
         let mut cars = Vec::new();
         let mut peds = Vec::new();
@@ -575,7 +571,7 @@ impl BeliefUpdater for EnsembleUpdater {
         fn lost_gone<T>(t: &Tracker, hyps: &[Option<T>], gate: bool) -> bool {
             !t.observed
                 && t.hidden.is_none()
-                && !is_hidden_tracker(t.id)
+                && !super::is_hidden(t.id)
                 && t.misses >= LOST_GATE_MISSES
                 && gate
                 && (hyps.iter().all(Option::is_none) || t.hits < CONFIRM_HITS)
@@ -583,7 +579,7 @@ impl BeliefUpdater for EnsembleUpdater {
         for t in &self.trackers {
             // Hidden-entity trackers, and lost ones after LOST_GATE_MISSES misses (a real road
             // user in plain sight is missed that often with probability 0.1^3).
-            let hid = t.hidden.is_some() || is_hidden_tracker(t.id) || t.misses >= LOST_GATE_MISSES;
+            let hid = t.hidden.is_some() || super::is_hidden(t.id) || t.misses >= LOST_GATE_MISSES;
             match t.kind {
                 Kind::Car => {
                     let hyps: Vec<Option<Car>> = t

@@ -36,6 +36,15 @@ use crate::sensor::Observation;
 /// present (the original's `pres_threshold`).
 pub const PRESENCE_THRESHOLD: f64 = 0.3;
 
+/// Ids from here on are the updaters' hidden tracks: priors over road users the sensor has
+/// never detected (behind a building, on an approach out of sight).
+pub const HIDDEN_ID_BASE: EntityId = 4_000_000_000;
+
+/// Whether `id` is a hidden track's rather than a detected road user's.
+pub fn is_hidden(id: EntityId) -> bool {
+    id >= HIDDEN_ID_BASE
+}
+
 /// One tracked entity: K hypotheses of its state and a probability of presence.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Track<T> {
@@ -486,6 +495,20 @@ impl Belief {
     /// The most likely scene: what a scene-based policy acts on.
     pub fn most_likely(&self) -> &Scene {
         &self.scene
+    }
+
+    /// The most likely scene without its hidden tracks: the road users the sensor has detected,
+    /// which the rule-based policies act on (the shield weighs the hidden tracks).
+    pub fn detected(&self) -> std::borrow::Cow<'_, Scene> {
+        let s = &self.scene;
+        if !s.cars.iter().any(|c| is_hidden(c.id)) && !s.pedestrians.iter().any(|p| is_hidden(p.id))
+        {
+            return std::borrow::Cow::Borrowed(s);
+        }
+        let mut d = s.clone();
+        d.cars.retain(|c| !is_hidden(c.id));
+        d.pedestrians.retain(|p| !is_hidden(p.id));
+        std::borrow::Cow::Owned(d)
     }
 
     /// Every car track, reported or not.

@@ -44,8 +44,8 @@ use crate::seed::{Stream, rng};
 use crate::sensor::{PHANTOM_MAX_SPEED, ego_front, line_of_sight};
 
 /// Ids of the hidden tracks (cars, then pedestrians).
-pub const HIDDEN_CAR_ID: EntityId = 4_200_000_000;
-pub const HIDDEN_PED_ID: EntityId = 4_250_000_000;
+pub const HIDDEN_CAR_ID: EntityId = super::HIDDEN_ID_BASE + 200_000_000;
+pub const HIDDEN_PED_ID: EntityId = super::HIDDEN_ID_BASE + 250_000_000;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ParticleConfig {

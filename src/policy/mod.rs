@@ -36,7 +36,8 @@ pub trait Policy: Send {
 
 /// The paper's rule-based baseline: the same time-to-collision, priority and IDM rules the
 /// other cars follow (with the ego's driver parameters), evaluated on the belief's most likely
-/// scene and mapped to the nearest discrete action.
+/// scene of detected road users ([`Belief::detected`]) and mapped to the nearest discrete
+/// action.
 #[derive(Debug, Default, Clone)]
 pub struct RuleBased;
 
@@ -46,9 +47,9 @@ impl Policy for RuleBased {
     }
 
     fn act(&mut self, map: &Map, params: &Params, belief: &Belief) -> usize {
-        let perceived = belief.most_likely();
-        let idx = SceneIndex::new(map, perceived);
-        let a = driver_accel(map, params, &params.ego, perceived, &idx, Agent::Ego);
+        let perceived = belief.detected();
+        let idx = SceneIndex::new(map, &perceived);
+        let a = driver_accel(map, params, &params.ego, &perceived, &idx, Agent::Ego);
         params.nearest_action(a)
     }
 }
