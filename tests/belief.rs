@@ -860,7 +860,7 @@ fn the_rule_acts_on_detected_road_users_not_on_hidden_tracks() {
     let (table, _) = build_table(&m, &params, &checker, false).unwrap();
     let mut policy = SafeRuleBased::new(Arc::new(table), Qmdp::default(), ShieldKind::default());
     let sc = safeturn::scenario::Scenario::get("b").unwrap();
-    let mut w = MirrorWorld::new(m.clone(), params.clone(), sc.clone());
+    let mut w = MirrorWorld::new(m.clone(), params, sc.clone());
     let mut sensor = Sensor::new(sc.sensor).unwrap();
     let mut upd = UpdaterSpec::from(UpdaterKind::Particle)
         .build(&sc.sensor)
