@@ -530,13 +530,28 @@ fn decide_belief_averages_q_and_ps_over_hypotheses() {
                 assert!((ps[a] - p0[a].min((p1[a] + p2[a]) / 2.0)).abs() < 1e-12);
             }
             assert_eq!(mask, safe_actions(&ps, t.meta.checker.threshold));
-            // Grounded: the Q of the belief, the P_S of its shield view (here the scene).
-            let grounded = b.clone().with_grounding(Belief::new(s.clone()));
+            // Grounded: Q and P_S of its shield view (here the scene), not of the belief.
+            let view = Belief::new(s.clone());
+            let grounded = b.clone().with_grounding(view.clone());
             let mut pol =
                 DecomposedQ::safe(net.clone(), t.clone(), ShieldKind::Threshold).with_qmdp(qmdp);
             let (_, gq, gps, _) = pol.decide_belief(&map, &grounded);
-            assert_eq!(gq, q);
-            assert_eq!(gps, t.safety_belief(&map, &Belief::new(s.clone()), qmdp).ps);
+            let mut on_view =
+                DecomposedQ::safe(net.clone(), t.clone(), ShieldKind::Threshold).with_qmdp(qmdp);
+            let (_, vq, vps, _) = on_view.decide_belief(&map, &view);
+            assert_eq!((gq, gps), (vq, vps));
+            assert_eq!(gps, t.safety_belief(&map, &view, qmdp).ps);
+            let plain = |b: &Belief| {
+                DecomposedQ::plain(net.clone())
+                    .with_qmdp(qmdp)
+                    .values(&map, b)
+                    .0
+            };
+            assert_eq!(
+                plain(&grounded),
+                plain(&view),
+                "plain RL reads the view too"
+            );
         }
         // A certain belief: the decomposition of its scene (P_S as the shield evaluates that
         // belief: a kerb pedestrian held by a car on its crossing waits).

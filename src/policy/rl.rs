@@ -148,16 +148,11 @@ impl DecomposedQ {
     }
 
     /// Fused Q and P_S over a belief: QMDP over each track's hypotheses, min over the pairs
-    /// (P_S with its decisive part, [`Safety`]).
-    /// A grounded belief's P_S is its shield view's ([`Belief::grounding`]), its Q the belief's.
+    /// (P_S with its decisive part, [`Safety`]). A grounded belief is evaluated on its view
+    /// ([`Belief::grounding`]): the detected road users as the sensor reports them, the
+    /// updater's tracks of the others, so that Q and the shield judge the same scene.
     pub fn values(&self, map: &Map, belief: &Belief) -> ([f32; 4], Safety) {
-        match (&self.table, belief.grounding()) {
-            (Some(t), Some(view)) => (
-                self.fused(map, belief, false).0,
-                t.safety_belief(map, view, self.qmdp),
-            ),
-            _ => self.fused(map, belief, true),
-        }
+        self.fused(map, belief.grounding().unwrap_or(belief), true)
     }
 
     /// Fused Q and, with `shield`, P_S over the pairs of `belief`.
