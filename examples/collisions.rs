@@ -61,6 +61,11 @@ fn main() -> safeturn::Result<()> {
     }
     .with_models(&root.join("models"), &params, &PolicyKind::ALL)?;
     let mut pol = kind.build(&ctx)?;
+    // The safe-RL network's fused Q on what the policy sees, for reference.
+    let q_of = ctx
+        .safe_rl
+        .clone()
+        .map(|n| safeturn::policy::DecomposedQ::safe(n, table.clone(), ctx.shield).with_qmdp(qmdp));
     let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
     let mut sensor = Sensor::new(sc.sensor)?;
     let mut upd = spec.build(&sc.sensor)?;
@@ -92,6 +97,9 @@ fn main() -> safeturn::Result<()> {
             let augmented = recall.augment(&map, params.dt, v.belief);
             let ps = table.ps_belief(&map, augmented.as_ref().unwrap_or(v.belief), qmdp);
             let mask = safe_actions(&ps, table.meta.checker.threshold); // λ-set, for reference
+            let q = q_of
+                .as_ref()
+                .map(|d| d.values(&map, augmented.as_ref().unwrap_or(v.belief)).0);
             let cars: Vec<String> = v
                 .truth
                 .cars
@@ -165,8 +173,8 @@ fn main() -> safeturn::Result<()> {
                 }))
                 .collect();
             log.push(format!(
-                "  step {:>3} ego s {:.2} v {:.2} | rule {} act {} | P_S {:.3?} safe {:?} | cars {:?} peds {:?} | tracks {:?}",
-                v.truth.step, v.truth.ego.s, v.truth.ego.speed, rule, v.action, ps, mask,
+                "  step {:>3} ego s {:.2} v {:.2} | rule {} act {} | P_S {:.3?} safe {:?} | Q {:.4?} | cars {:?} peds {:?} | tracks {:?}",
+                v.truth.step, v.truth.ego.s, v.truth.ego.speed, rule, v.action, ps, mask, q,
                 cars, peds, tracks
             ));
         })?;

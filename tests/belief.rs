@@ -64,6 +64,16 @@ fn held_out(n: u64, seed: u64) -> Vec<Episode> {
     dataset::simulate_many(&map(), &Params::default(), &cfg, 0..n).unwrap()
 }
 
+/// The checker's table at the coarse resolution (seconds to build).
+fn coarse_table(m: &Map, params: &Params) -> safeturn::checker::PsTable {
+    use safeturn::checker::{CheckerParams, Resolution, build_table};
+    let checker = CheckerParams {
+        res: Resolution::COARSE,
+        ..CheckerParams::default()
+    };
+    build_table(m, params, &checker, false).unwrap().0
+}
+
 fn spec(kind: UpdaterKind, model: Option<Arc<EnsembleModel>>) -> UpdaterSpec {
     let mut s = UpdaterSpec::from(kind);
     s.ensemble = model;
@@ -537,14 +547,9 @@ fn pass_through_belief_is_the_observation() {
 #[test]
 fn ps_belief_reduces_to_ps_scene_for_certain_beliefs() {
     use safeturn::belief::Track;
-    use safeturn::checker::{CheckerParams, Resolution, build_table};
     let m = map();
     let params = Params::default();
-    let checker = CheckerParams {
-        res: Resolution::COARSE,
-        ..CheckerParams::default()
-    };
-    let (table, _) = build_table(&m, &params, &checker, false).unwrap();
+    let table = coarse_table(&m, &params);
     let eps = held_out(2, 11);
     let mut checked = 0;
     for ep in &eps {
@@ -616,14 +621,9 @@ fn ps_belief_reduces_to_ps_scene_for_certain_beliefs() {
 #[test]
 fn presence_weighted_qmdp_counts_uncertain_tracks() {
     use safeturn::belief::Track;
-    use safeturn::checker::{CheckerParams, Resolution, build_table};
     let m = map();
     let params = Params::default();
-    let checker = CheckerParams {
-        res: Resolution::COARSE,
-        ..CheckerParams::default()
-    };
-    let (table, _) = build_table(&m, &params, &checker, false).unwrap();
+    let table = coarse_table(&m, &params);
     // The ego at its start, moving; a car on a priority route short of the junction.
     let route = &m.routes[m.ego_route];
     let (pos, heading) = route.pose(route.stop_line_s - 6.0);
@@ -738,7 +738,6 @@ fn detected_road_users_are_never_stray_ensemble_hypotheses() {
 #[test]
 fn a_grounded_belief_keeps_what_the_sensor_sees() {
     use safeturn::belief::Track;
-    use safeturn::checker::{CheckerParams, Resolution, build_table};
     let m = map();
     let eps = held_out(1, 5);
     let mut u = UpdaterSpec::from(UpdaterKind::Particle)
@@ -785,11 +784,7 @@ fn a_grounded_belief_keeps_what_the_sensor_sees() {
     );
 
     let params = Params::default();
-    let checker = CheckerParams {
-        res: Resolution::COARSE,
-        ..CheckerParams::default()
-    };
-    let (table, _) = build_table(&m, &params, &checker, false).unwrap();
+    let table = coarse_table(&m, &params);
     let route = &m.routes[m.ego_route];
     let (pos, heading) = route.pose(route.stop_line_s - 6.0);
     let ego = safeturn::scene::EgoState {
@@ -845,7 +840,7 @@ fn a_grounded_belief_keeps_what_the_sensor_sees() {
 #[test]
 fn the_rule_acts_on_detected_road_users_not_on_hidden_tracks() {
     use safeturn::belief::is_hidden;
-    use safeturn::checker::{CheckerParams, Resolution, build_table, shield::ShieldKind};
+    use safeturn::checker::shield::ShieldKind;
     use safeturn::eval::{Controller, run_episode};
     use safeturn::policy::{Policy, RuleBased, SafeRuleBased};
     use safeturn::scene::Outcome;
@@ -853,11 +848,7 @@ fn the_rule_acts_on_detected_road_users_not_on_hidden_tracks() {
     use safeturn::world::MirrorWorld;
     let m = map();
     let params = Params::default();
-    let checker = CheckerParams {
-        res: Resolution::COARSE,
-        ..CheckerParams::default()
-    };
-    let (table, _) = build_table(&m, &params, &checker, false).unwrap();
+    let table = coarse_table(&m, &params);
     let mut policy = SafeRuleBased::new(Arc::new(table), Qmdp::default(), ShieldKind::default());
     let sc = safeturn::scenario::Scenario::get("b").unwrap();
     let mut w = MirrorWorld::new(m.clone(), params, sc.clone());
