@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
-# Reproduces the whole evaluation and ends with the report (docs/report/):
-#   mirror  4 policies × scenarios a–e × 10,000 episodes, previous belief  -> docs/eval-mirror.json
-#           particle filter: masked policies × a, b, e × 10,000, the other cells × 2,000,
-#           merged                                                         -> docs/eval-particle.json
-#           ensemble, the same                                             -> docs/eval-ensemble.json
-#           seed 9: previous belief as above, masked × a, b, e × each updater
-#                                                      -> docs/eval-{mirror,particle,ensemble}-seed9.json
-#   SUMO    masked policies × a–e × 10,000                                 -> docs/eval-sumo-masked.json
-#           the same at seed 9                                       -> docs/eval-sumo-masked-seed9.json
-#           rule-based, rl × a–e × 2,000                                   -> docs/eval-sumo-baselines.json
+# Reproduces every evaluation table the README and docs/ cite and ends with the report
+# (docs/report/). Seed 1, and the fresh seeds the tables were first run at (SEED2 for the
+# previous-observation mirror and SUMO tables, SEED2_UPDATERS for the updaters'):
+#   mirror  4 policies × scenarios a–e × 10,000 episodes, previous belief
+#                                                  -> docs/eval-mirror.json, …-seed$SEED2.json
+#           each updater (particle, ensemble): masked policies × a, b, e × 10,000
+#                                -> docs/eval-<u>-masked.json, …-masked-seed$SEED2_UPDATERS.json
+#           and with c, d masked and the rule-based ego and RL × a–e × 2,000, merged
+#                                                                   -> docs/eval-<u>.json
+#   SUMO    masked policies × a–e × 10,000       -> docs/eval-sumo-masked.json, …-seed$SEED2.json
+#           rule-based, rl × a–e × 2,000                            -> docs/eval-sumo-baselines.json
 #   benches decision and updater (Fig. 6), the P_S calibration, then safeturn report.
+# About 2.5 hours on 2 cores.
 #
 # Usage: scripts/reproduce.sh                 one machine, each job on all its cores
 #        RAY_SHARDS=N scripts/reproduce.sh    each job as N shards on Ray (local, or
@@ -62,33 +64,35 @@ job() {
   echo "   $name: $(( $(date +%s) - t0 )) s"
 }
 
+SEED2="${SEED2:-20261225}"
+SEED2_UPDATERS="${SEED2_UPDATERS:-20261230}"
 job eval-mirror --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
   --episodes "$MASKED" --seed 1
-job eval-mirror-seed9 --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
-  --episodes "$MASKED" --seed 9
+job "eval-mirror-seed$SEED2" --world mirror --scenario all \
+  --policy rule-based,safe-rule-based,safe-rl,rl --episodes "$MASKED" --seed "$SEED2"
 for u in particle ensemble; do
-  job "$PARTS/$u-masked" --world mirror --scenario a,b,e --policy safe-rule-based,safe-rl \
+  job "eval-$u-masked" --world mirror --scenario a,b,e --policy safe-rule-based,safe-rl \
     --updater $u --episodes "$MASKED" --seed 1
-  job "$PARTS/$u-base" --world mirror --scenario all --policy rule-based,rl \
-    --updater $u --episodes "$BASE" --seed 1
+  job "eval-$u-masked-seed$SEED2_UPDATERS" --world mirror --scenario a,b,e \
+    --policy safe-rule-based,safe-rl --updater $u --episodes "$MASKED" --seed "$SEED2_UPDATERS"
   job "$PARTS/$u-cd" --world mirror --scenario c,d --policy safe-rule-based,safe-rl \
     --updater $u --episodes "$BASE" --seed 1
-  "$BIN" table "$PARTS/$u-masked.json" "$PARTS/$u-base.json" "$PARTS/$u-cd.json" \
+  job "$PARTS/$u-base" --world mirror --scenario all --policy rule-based,rl \
+    --updater $u --episodes "$BASE" --seed 1
+  "$BIN" table "$OUT/eval-$u-masked.json" "$PARTS/$u-cd.json" "$PARTS/$u-base.json" \
     --out "$OUT/eval-$u.json" >/dev/null
-  job eval-$u-seed9 --world mirror --scenario a,b,e --policy safe-rule-based,safe-rl \
-    --updater $u --episodes "$MASKED" --seed 9
 done
 job eval-sumo-masked --world sumo --scenario all --policy safe-rl,safe-rule-based \
   --episodes "$MASKED" --seed 1 --workers 2
-job eval-sumo-masked-seed9 --world sumo --scenario all --policy safe-rl,safe-rule-based \
-  --episodes "$MASKED" --seed 9 --workers 2
+job "eval-sumo-masked-seed$SEED2" --world sumo --scenario all --policy safe-rl,safe-rule-based \
+  --episodes "$MASKED" --seed "$SEED2" --workers 2
 job eval-sumo-baselines --world sumo --scenario all --policy rule-based,rl \
   --episodes "$BASE" --seed 1 --workers 2
 
 echo "== benches and calibration"
 "$BIN" bench decision --json "$OUT/bench-decision.json" >/dev/null
 "$BIN" bench updater --json "$OUT/bench-updater.json" >/dev/null
-"$BIN" check --validate "$VALIDATE" --validate-plot "$OUT/ps_calibration" >/dev/null
+"$BIN" check --validate "$VALIDATE" --validate-episodes 20 --validate-plot "$OUT/ps_calibration" >/dev/null
 
 echo "== report"
 "$BIN" report --mirror "$OUT/eval-mirror.json,$OUT/eval-particle.json,$OUT/eval-ensemble.json" \
