@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Reproduces every evaluation table the README and docs/ cite and ends with the report
 # (docs/report/). Seed 1, and the fresh seeds the tables were first run at (SEED2 for the
-# previous-observation mirror and SUMO tables, SEED2_UPDATERS for the updaters'):
+# previous-observation mirror and SUMO tables, SEED2_UPDATERS and SEED3_UPDATERS for the
+# updaters'):
 #   mirror  4 policies × scenarios a–e × 10,000 episodes, previous belief
 #                                                  -> docs/eval-mirror.json, …-seed$SEED2.json
 #           each updater (particle, ensemble): masked policies × a, b, e × 10,000
-#                                -> docs/eval-<u>-masked.json, …-masked-seed$SEED2_UPDATERS.json
+#                   -> docs/eval-<u>-masked.json, …-masked-seed$SEED2_UPDATERS.json, …$SEED3_UPDATERS
 #           and with c, d masked and the rule-based ego and RL × a–e × 2,000, merged
 #                                                                   -> docs/eval-<u>.json
 #   SUMO    masked policies × a–e × 10,000       -> docs/eval-sumo-masked.json, …-seed$SEED2.json
@@ -66,6 +67,7 @@ job() {
 
 SEED2="${SEED2:-20261225}"
 SEED2_UPDATERS="${SEED2_UPDATERS:-20261230}"
+SEED3_UPDATERS="${SEED3_UPDATERS:-20261232}"
 job eval-mirror --world mirror --scenario all --policy rule-based,safe-rule-based,safe-rl,rl \
   --episodes "$MASKED" --seed 1
 job "eval-mirror-seed$SEED2" --world mirror --scenario all \
@@ -75,6 +77,8 @@ for u in particle ensemble; do
     --updater $u --episodes "$MASKED" --seed 1
   job "eval-$u-masked-seed$SEED2_UPDATERS" --world mirror --scenario a,b,e \
     --policy safe-rule-based,safe-rl --updater $u --episodes "$MASKED" --seed "$SEED2_UPDATERS"
+  job "eval-$u-masked-seed$SEED3_UPDATERS" --world mirror --scenario a,b,e \
+    --policy safe-rule-based,safe-rl --updater $u --episodes "$MASKED" --seed "$SEED3_UPDATERS"
   job "$PARTS/$u-cd" --world mirror --scenario c,d --policy safe-rule-based,safe-rl \
     --updater $u --episodes "$BASE" --seed 1
   job "$PARTS/$u-base" --world mirror --scenario all --policy rule-based,rl \
