@@ -906,15 +906,9 @@ fn the_rule_acts_on_detected_road_users_not_on_hidden_tracks() {
         heading,
     };
     let car_at = |route: &str, id, x: f64, speed: f64| {
+        // EW and WE run straight east-west: the point of the route at `x`.
         let r = &m.routes[m.route_by_id(route).expect("route")];
-        let s = (0..1500)
-            .map(|k| k as f64 * 0.1)
-            .min_by(|a, b| {
-                let d = |s: f64| (r.pose(s).0.x - x).abs();
-                d(*a).total_cmp(&d(*b))
-            })
-            .unwrap();
-        let (pos, heading) = r.pose(s);
+        let (pos, heading) = r.pose(r.path.project(safeturn::geometry::v2(x, 0.0)).s);
         Some(Car {
             id,
             pos,

@@ -407,7 +407,7 @@ fn ped_hyp(map: &Map, id: EntityId, k: &Kin) -> Pedestrian {
 struct Tracker {
     id: EntityId,
     kind: Kind,
-    /// For a hidden-entity tracker, the building it looks behind.
+    /// For a hidden-entity tracker ([`super::is_hidden`] id), the building it looks behind.
     hidden: Option<usize>,
     states: Vec<State<f32>>,
     outputs: Vec<[f32; OUTPUTS]>,
@@ -555,9 +555,8 @@ impl BeliefUpdater for EnsembleUpdater {
             t.presence = sum / nets.len() as f64;
         }
         let thr = self.threshold;
-        self.trackers.retain(|t| {
-            t.observed || t.hidden.is_some() || t.presence > thr || super::is_hidden(t.id)
-        });
+        self.trackers
+            .retain(|t| t.observed || t.presence > thr || super::is_hidden(t.id));
         let mut cars = Vec::new();
         let mut peds = Vec::new();
         let gate = self.visibility_gate;
@@ -570,7 +569,6 @@ impl BeliefUpdater for EnsembleUpdater {
         // a real road user in sight is detected 9 times in 10, a phantom once.
         fn lost_gone<T>(t: &Tracker, hyps: &[Option<T>], gate: bool) -> bool {
             !t.observed
-                && t.hidden.is_none()
                 && !super::is_hidden(t.id)
                 && t.misses >= LOST_GATE_MISSES
                 && gate
@@ -579,7 +577,7 @@ impl BeliefUpdater for EnsembleUpdater {
         for t in &self.trackers {
             // Hidden-entity trackers, and lost ones after LOST_GATE_MISSES misses (a real road
             // user in plain sight is missed that often with probability 0.1^3).
-            let hid = t.hidden.is_some() || super::is_hidden(t.id) || t.misses >= LOST_GATE_MISSES;
+            let hid = super::is_hidden(t.id) || t.misses >= LOST_GATE_MISSES;
             match t.kind {
                 Kind::Car => {
                     let hyps: Vec<Option<Car>> = t

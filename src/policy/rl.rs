@@ -152,11 +152,12 @@ impl DecomposedQ {
     /// ([`Belief::grounding`]): the detected road users as the sensor reports them, the
     /// updater's tracks of the others, so that Q and the shield judge the same scene.
     pub fn values(&self, map: &Map, belief: &Belief) -> ([f32; 4], Safety) {
-        self.fused(map, belief.grounding().unwrap_or(belief), true)
+        self.fused(map, belief.grounding().unwrap_or(belief))
     }
 
-    /// Fused Q and, with `shield`, P_S over the pairs of `belief`.
-    fn fused(&self, map: &Map, belief: &Belief, shield: bool) -> ([f32; 4], Safety) {
+    /// Fused Q and (with a table) P_S over the pairs of `belief`, which must carry no grounding
+    /// of its own ([`DecomposedQ::values`] passes the view).
+    fn fused(&self, map: &Map, belief: &Belief) -> ([f32; 4], Safety) {
         let scene = belief.most_likely();
         let ego = &scene.ego;
         let mut q = [f64::INFINITY; 4];
@@ -172,7 +173,7 @@ impl DecomposedQ {
             |c, p| {
                 let qa = self.net.q(&features(map, ego, c, p));
                 let (worst, nominal) = match (&self.table, &idx) {
-                    (Some(t), Some(idx)) if shield => t.ps_pair_belief(map, belief, idx, c, p),
+                    (Some(t), Some(idx)) => t.ps_pair_belief(map, belief, idx, c, p),
                     _ => ([1.0; 4], [1.0; 4]),
                 };
                 let mut v = [0.0; 12];
