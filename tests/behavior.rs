@@ -480,6 +480,49 @@ fn a_turning_ego_whose_corner_is_over_the_walking_area_holds_the_kerb_pedestrian
 }
 
 #[test]
+fn a_turning_ego_holds_the_kerb_pedestrians_until_its_rear_corner_leaves_the_walking_area() {
+    let m = map();
+    let p = Params::default();
+    let c1 = m.crossing_by_id("C_c1").unwrap();
+    let rc = *m
+        .ego()
+        .crossings
+        .iter()
+        .find(|rc| rc.crossing == c1)
+        .unwrap();
+    let rear_on_edge = rc.s + rc.half_extent + m.vtypes.ego.length / 2.0;
+    let area = safeturn::behavior::walking_area(&m, &p, c1);
+    let over = |s: f64| {
+        let e = ego_at(&m, s, 0.0);
+        OrientedBox::new(e.pos, e.heading, m.vtypes.ego.length, m.vtypes.ego.width).overlaps(&area)
+    };
+    // Turning left, the ego's rear passes C_c1's far edge while its corner is still over the
+    // walkers' band (mirror e, seed 20261225, episode 535: released at 48.38 m, they stepped
+    // out towards the ego standing there); 0.6 m further on it is clear of them.
+    assert!(over(rear_on_edge + 0.3) && !over(rear_on_edge + 0.6));
+    for dir in [1.0, -1.0] {
+        let s = safeturn::behavior::kerb_s(&m, c1, dir);
+        let kerb = if dir > 0.0 {
+            s
+        } else {
+            m.crossings[c1].path.length() - s
+        };
+        let ped = ped_on(&m, "C_c1", kerb, dir);
+        let at = |d: f64| ped_speed(&m, ego_at(&m, rear_on_edge + d, 0.0), vec![], ped);
+        assert_eq!(
+            at(0.3),
+            0.0,
+            "dir {dir}: waits while the ego's corner is over the crossing"
+        );
+        assert_eq!(
+            at(0.6),
+            p.pedestrian.v_walk,
+            "dir {dir}: walks once it is clear"
+        );
+    }
+}
+
+#[test]
 fn a_car_standing_on_a_crossing_holds_its_kerb_pedestrians_at_least_until_its_rear_can_clear_it() {
     let m = map();
     let p = Params::default();

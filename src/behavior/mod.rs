@@ -517,7 +517,7 @@ const ON_CROSSING_TOLERANCE: f64 = 0.1;
 /// not stepped onto the road of crossing `k` waits at the kerb while a vehicle whose route
 /// crosses it is on the crossing (its front past the near edge and its rear short of the far
 /// one, or its box over the crossing's walking area: a turning vehicle's corner reaches the
-/// walkers before its front does), or moves towards it and would reach its near edge within
+/// walkers before its front does and leaves them after its rear does), or moves towards it and would reach its near edge within
 /// `ttc_wait` at its current speed. The ego counts as any vehicle.
 pub fn kerb_wait(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool {
     let mut area = None;
@@ -643,9 +643,10 @@ fn holds_kerb(
 
 /// Whether vehicle `o`, on route match `m` that crosses `rc`, is on that crossing for
 /// [`kerb_wait`]: with its front past the near edge, while its rear is short of the far one
-/// (`Some`); short of the near edge, `Some(true)` when its box is over the walking area
-/// (`walk()`, built only then) and `None` otherwise (then it may still hold the pedestrians
-/// as it approaches).
+/// or its box is over the walking area (`Some`: a turning vehicle's rear corner leaves the
+/// walkers' band after its rear passes the edge); short of the near edge, `Some(true)` when
+/// its box is over the walking area (`walk()`, built only when needed) and `None` otherwise
+/// (then it may still hold the pedestrians as it approaches).
 fn on_crossing(
     o: &VehicleView,
     m: &RouteMatch,
@@ -653,12 +654,11 @@ fn on_crossing(
     walk: impl FnOnce() -> OrientedBox,
 ) -> Option<bool> {
     let (front, rear) = (m.s + o.length / 2.0, m.s - o.length / 2.0);
+    let over_walk = || OrientedBox::new(o.pos, o.heading, o.length, o.width).overlaps(&walk());
     if front > rc.s - rc.half_extent + ON_CROSSING_TOLERANCE {
-        return Some(rear < rc.s + rc.half_extent);
+        return Some(rear < rc.s + rc.half_extent || over_walk());
     }
-    OrientedBox::new(o.pos, o.heading, o.length, o.width)
-        .overlaps(&walk())
-        .then_some(true)
+    over_walk().then_some(true)
 }
 
 /// How long (s) crossing `k`'s kerb pedestrians stay held at least by the vehicles of `idx`

@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::CheckerParams;
 use crate::geometry::OrientedBox;
 use crate::map::Map;
 
@@ -254,6 +255,7 @@ pub struct Grid {
     pub res: Resolution,
     /// Ego arc length, from its start (front on the stop line) to the goal.
     pub ego_s: Axis,
+    /// Speed of the ego and the cars.
     pub speed: Axis,
     /// Per car route (in `Map::car_routes` order): arc length over the window.
     pub car_s: Vec<Axis>,
@@ -296,6 +298,13 @@ pub struct GridState {
     pub ped: Option<(usize, usize, usize)>,
 }
 
+/// Whether the ego's box, its centre at `s` on its route, overlaps `area`.
+fn ego_over(map: &Map, s: f64, area: &OrientedBox) -> bool {
+    let d = map.vtypes.ego;
+    let (pos, heading) = map.ego().path.to_world(s, 0.0);
+    OrientedBox::new(pos, heading, d.length, d.width).overlaps(area)
+}
+
 /// The smallest ego position (centre) at which its box overlaps the walking area of crossing
 /// `rc` (`behavior::walking_area`), to 1 cm, searched from 5 m before its front reaches the
 /// crossing's near edge.
@@ -304,22 +313,33 @@ fn first_over_walking_area(
     params: &crate::params::Params,
     rc: &crate::map::RouteCrossing,
 ) -> Option<f64> {
-    let ego = map.ego();
-    let d = map.vtypes.ego;
     let area = crate::behavior::walking_area(map, params, rc.crossing);
-    let front_on_edge = rc.s - rc.half_extent - d.length / 2.0;
+    let front_on_edge = rc.s - rc.half_extent - map.vtypes.ego.length / 2.0;
     (0..=500)
         .map(|i| front_on_edge - 5.0 + 0.01 * f64::from(i))
-        .find(|&s| {
-            let (pos, heading) = ego.path.to_world(s, 0.0);
-            OrientedBox::new(pos, heading, d.length, d.width).overlaps(&area)
-        })
+        .find(|&s| ego_over(map, s, &area))
+}
+
+/// The smallest ego position (centre), to 1 cm, from which it no longer holds crossing `rc`'s
+/// kerb pedestrians (`behavior::kerb_wait`): its rear past the crossing's far edge and its box
+/// off the walking area. Searched up to 5 m past the rear's edge.
+fn release_of_walking_area(
+    map: &Map,
+    params: &crate::params::Params,
+    rc: &crate::map::RouteCrossing,
+) -> Option<f64> {
+    let area = crate::behavior::walking_area(map, params, rc.crossing);
+    let rear_on_edge = rc.s + rc.half_extent + map.vtypes.ego.length / 2.0;
+    (0..=500)
+        .map(|i| rear_on_edge + 0.01 * f64::from(i))
+        .find(|&s| !ego_over(map, s, &area))
 }
 
 impl Grid {
     /// The grid for these behaviour parameters (speed limit; the gap the cars' drivers keep
     /// before a stop point, their resting place when waiting, so waiting cars sit on nodes).
-    pub fn new(map: &Map, res: Resolution, params: &crate::params::Params) -> Self {
+    pub fn new(map: &Map, checker: &CheckerParams, params: &crate::params::Params) -> Self {
+        let res = checker.res;
         let (speed_limit, stop_margin) = (params.speed_limit, params.car.stop_margin);
         let ego = map.ego();
         let half = map.vtypes.ego.length / 2.0;
@@ -343,9 +363,10 @@ impl Grid {
                 // pedestrians wait at the kerb for it, and those on the road walk into it
                 // (`behavior::kerb_wait`). An edge: a node on each side, or a standing ego
                 // short of it is interpolated with one that the walkers hit.
-                if let Some(s) = first_over_walking_area(map, params, c) {
-                    edges.push(s);
-                }
+                // Where it releases them, its rear corner off their band: a standing ego short
+                // of it, interpolated with a released node, would be one they walk into.
+                edges.extend(first_over_walking_area(map, params, c));
+                edges.extend(release_of_walking_area(map, params, c));
                 // Where the crossing's pedestrians start and stop registering the ego
                 // (`behavior::pedestrian_speed`: its front more than PED_VEHICLE_GAP short of the
                 // crossing's centre line, its rear less than that past it), as nodes on the
@@ -364,7 +385,22 @@ impl Grid {
         } else {
             Axis::covering(start, ego.window_exit_s, res.ego_step())
         };
-        let speed = Axis::covering(0.0, speed_limit, res.vel);
+        let speed = if res.stop_nodes {
+            // The speeds a standing ego reaches in one model step: otherwise an ego that starts
+            // is interpolated between standing where it started and moving, and the standing
+            // half sits further on, where the road users around no longer wait for it. The
+            // cars share the axis: the node also resolves cars creeping off their wait points.
+            let regular = Axis::covering(0.0, speed_limit, res.vel).points();
+            let starts = params
+                .ego_actions
+                .iter()
+                .filter(|&&a| a > 0.0)
+                .map(|a| a * checker.dt);
+            let anchors: Vec<f64> = regular.into_iter().chain(starts).collect();
+            Axis::anchored(0.0, speed_limit, &anchors, res.vel)
+        } else {
+            Axis::covering(0.0, speed_limit, res.vel)
+        };
         let car_s: Vec<Axis> = map
             .car_routes
             .iter()
@@ -537,6 +573,64 @@ impl Grid {
 mod tests {
     use super::*;
 
+    fn with_res(res: Resolution) -> CheckerParams {
+        CheckerParams {
+            res,
+            ..CheckerParams::default()
+        }
+    }
+
+    #[test]
+    fn the_speed_a_standing_ego_starts_to_is_a_node() {
+        let map = Map::load_default().unwrap();
+        let (checker, params) = (CheckerParams::default(), crate::params::Params::default());
+        let speeds = Grid::new(&map, &checker, &params).speed.points();
+        // +2 m/s² held for the 0.5 s model step; the paper's 2 m/s nodes stay.
+        assert_eq!(speeds[..3], [0.0, 1.0, 2.0]);
+        let regular = Axis::covering(0.0, params.speed_limit, 2.0).points();
+        assert!(regular.iter().all(|v| speeds.contains(v)), "{speeds:?}");
+        assert_eq!(speeds.len(), regular.len() + 1);
+    }
+
+    #[test]
+    fn where_the_ego_holds_and_releases_the_kerb_pedestrians_are_edges() {
+        let map = Map::load_default().unwrap();
+        let (checker, params) = (CheckerParams::default(), crate::params::Params::default());
+        let g = Grid::new(&map, &checker, &params);
+        let nodes = g.ego_s.points();
+        let node = |x: f64| nodes.iter().any(|&n| (n - x).abs() < 1e-9);
+        for rc in &map.ego().crossings {
+            let holds = |s: f64| {
+                let (pos, heading) = map.ego().pose(s);
+                let ego = crate::scene::EgoState {
+                    s,
+                    speed: 0.0,
+                    pos,
+                    heading,
+                };
+                crate::behavior::ego_holds_kerb(&map, &params, &ego, rc.crossing)
+            };
+            // Straight onto C_c1, the ego's box reaches the walkers' band with its front.
+            let first = first_over_walking_area(&map, &params, rc).map(|x| (x, true));
+            let release = release_of_walking_area(&map, &params, rc).map(|x| (x, false));
+            assert!(release.is_some(), "crossing {}", rc.crossing);
+            for (x, held) in first.into_iter().chain(release) {
+                assert!(
+                    node(x) && node(x - EDGE_GAP),
+                    "crossing {}: {x}",
+                    rc.crossing
+                );
+                assert_eq!(holds(x), held, "crossing {} at {x}", rc.crossing);
+                assert_eq!(
+                    holds(x - EDGE_GAP),
+                    !held,
+                    "crossing {} short of {x}",
+                    rc.crossing
+                );
+            }
+        }
+    }
+
     #[test]
     fn axis_weights_interpolate_and_clamp() {
         let a = Axis::covering(0.0, 10.0, 2.0);
@@ -588,7 +682,11 @@ mod tests {
     #[test]
     fn paper_grid_has_the_stopping_points_as_nodes() {
         let map = Map::load_default().unwrap();
-        let g = Grid::new(&map, Resolution::PAPER, &crate::params::Params::default());
+        let g = Grid::new(
+            &map,
+            &CheckerParams::default(),
+            &crate::params::Params::default(),
+        );
         let ego = map.ego();
         let half = map.vtypes.ego.length / 2.0;
         let nodes = g.ego_s.points();
@@ -608,13 +706,13 @@ mod tests {
     fn registration_grid_has_the_pedestrians_thresholds_as_nodes() {
         let map = Map::load_default().unwrap();
         let params = crate::params::Params::default();
-        let g = Grid::new(&map, Resolution::PAPER_REGISTRATION, &params);
+        let g = Grid::new(&map, &with_res(Resolution::PAPER_REGISTRATION), &params);
         let (ego, half) = (map.ego(), map.vtypes.ego.length / 2.0);
         let nodes = g.ego_s.points();
         // The pedestrians' registration thresholds are nodes, on the unregistered side: no
         // interpolation blends an unregistered ego with a node where pedestrians wait for it.
         let gap = crate::behavior::PED_VEHICLE_GAP;
-        let default = Grid::new(&map, Resolution::PAPER, &params);
+        let default = Grid::new(&map, &CheckerParams::default(), &params);
         assert_ne!(
             default.ego_s.points(),
             nodes,
@@ -636,7 +734,11 @@ mod tests {
     #[test]
     fn indices_round_trip() {
         let map = Map::load_default().unwrap();
-        let g = Grid::new(&map, Resolution::COARSE, &crate::params::Params::default());
+        let g = Grid::new(
+            &map,
+            &with_res(Resolution::COARSE),
+            &crate::params::Params::default(),
+        );
         for st in (0..g.n_states()).step_by(97) {
             let d = g.decode(st);
             let e = g.ego_index(d.ego_s, d.ego_v);

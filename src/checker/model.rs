@@ -130,7 +130,7 @@ impl Model {
         checker: &CheckerParams,
         progress: &indicatif::ProgressBar,
     ) -> Self {
-        let grid = Grid::new(map, checker.res, params);
+        let grid = Grid::new(map, checker, params);
         let model_params = Params {
             dt: checker.dt,
             ..*params

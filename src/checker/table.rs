@@ -25,8 +25,10 @@ pub const FORMAT_VERSION: u32 = 1;
 /// position is an edge, with a node 1 cm short of it too; 8: the ego moves one Euler step
 /// per simulation step within the model step, as in the worlds; the
 /// pedestrian registration thresholds as nodes are `Resolution::registration_nodes`, part of
-/// the key).
-pub const MODEL_VERSION: u32 = 8;
+/// the key; 9: the speed a standing ego reaches in one model step is a speed node; 10: a
+/// vehicle holds a crossing's kerb pedestrians until its box is off their walking area, and
+/// the ego's position where it releases them is an edge).
+pub const MODEL_VERSION: u32 = 10;
 const SCALE: f64 = 65535.0;
 
 /// Rounds down, so stored values stay lower bounds.
@@ -236,7 +238,7 @@ impl PsTable {
         if pos != bytes.len() {
             return Err(bad("trailing bytes".into()));
         }
-        let grid = Grid::new(map, meta.checker.res, &meta.params);
+        let grid = Grid::new(map, &meta.checker, &meta.params);
         PsTable::new(meta, grid, q)
     }
 
@@ -248,7 +250,7 @@ impl PsTable {
         checker: &CheckerParams,
         show: bool,
     ) -> Result<(Self, bool)> {
-        let grid = Grid::new(map, checker.res, params);
+        let grid = Grid::new(map, checker, params);
         let expected = TableMeta::new(map, params, checker, &grid, None)?;
         let path = dir.join(format!("ps-{}.bin", expected.key()));
         if path.exists() {
@@ -265,7 +267,7 @@ impl PsTable {
         params: &Params,
         checker: &CheckerParams,
     ) -> Result<std::path::PathBuf> {
-        let grid = Grid::new(map, checker.res, params);
+        let grid = Grid::new(map, checker, params);
         let expected = TableMeta::new(map, params, checker, &grid, None)?;
         Ok(dir.join(format!("ps-{}.bin", expected.key())))
     }
