@@ -41,6 +41,34 @@ fn model_at(res: Resolution, car_birth: f64, ped_birth: f64, residual: f64) -> (
 }
 
 #[test]
+fn the_model_moves_a_braking_car_as_the_worlds_do() {
+    let (_, m) = model(Resolution::TINY, 0.1, 0.1);
+    let p = Params::default();
+    let world = |mut s: f64, mut v: f64, a: f64| {
+        for _ in 0..m.checker.steps_per_model_step(p.dt) {
+            (s, v) = safeturn::behavior::advance(s, v, a, p.dt, p.speed_limit);
+        }
+        (s, v)
+    };
+    for (v, a) in [(4.0, -p.car.d_max), (6.0, -3.0), (2.0, 1.0), (10.0, 0.5)] {
+        let (s, v1) = m.car_advance(30.0, v, a);
+        let (ws, wv) = world(30.0, v, a);
+        assert!(
+            (s - ws).abs() < 1e-12 && (v1 - wv).abs() < 1e-12,
+            "{v} m/s at {a}: {s} {v1}"
+        );
+    }
+    // From 4 m/s at -9 m/s² the worlds' car rolls 3.1, 2.2, 1.3 and 0.4 m/s for 0.1 s each; one
+    // Euler step of 0.5 s would leave it where it was.
+    let (s, v) = m.car_advance(30.0, 4.0, -9.0);
+    assert!((s - 30.7).abs() < 1e-9 && v == 0.0, "{s} {v}");
+    assert_eq!(
+        safeturn::behavior::advance(30.0, 4.0, -9.0, 0.5, 10.0),
+        (30.0, 0.0)
+    );
+}
+
+#[test]
 fn transition_rows_sum_to_one() {
     let (_, m) = model(Resolution::COARSE, 0.1, 0.1);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);

@@ -2,8 +2,8 @@
 //! the mirror simulator runs: each grid state is turned into a [`Scene`], the car's acceleration
 //! and the pedestrian's speed come from `behavior::{driver_accel, pedestrian_speed}`, the
 //! kinematics from `behavior::advance`, collisions from the same oriented boxes. The ego holds
-//! its action for the model step and moves as in the worlds, one Euler step per simulation
-//! step ([`Model::ego_advance`]); the cars' kinematics take the model step whole.
+//! its action for the model step and the car its decision; both move as in the worlds, one
+//! Euler step per simulation step ([`Model::ego_advance`], [`Model::car_advance`]).
 //!
 //! The transition factorizes per agent given the state, so nothing is stored but the two
 //! decisions per state; successors are generated on the fly in every sweep.
@@ -77,7 +77,8 @@ pub struct Model {
     pub checker: CheckerParams,
     /// Scene parameters at the model step (`dt` replaced by the model's).
     model_params: Params,
-    /// Per state: the car's rule-based acceleration and the pedestrian's speed.
+    /// Per state: the car's rule-based acceleration, held for the model step as the ego's
+    /// action is ([`Model::car_steps`]), and the pedestrian's speed.
     car_accel: Vec<f32>,
     ped_speed: Vec<f32>,
     /// Per state with the ego at rest: the pedestrian's mean speed over the model step when the
@@ -305,7 +306,6 @@ impl Model {
         let g = &self.grid;
         let d = g.decode(st);
         let dt = self.checker.dt;
-        let vmax = self.params.speed_limit;
         let (es, ev) = (g.ego_s.value(d.ego_s), g.speed.value(d.ego_v));
         for (a, out) in sc.ego.iter_mut().enumerate() {
             let (s, v) = self.ego_advance(es, ev, a);
@@ -319,10 +319,10 @@ impl Model {
             None => sc.car.extend_from_slice(&self.car_birth),
             Some((slot, is, iv)) => {
                 let (s0, v0) = (g.car_s[slot].value(is), g.speed.value(iv));
-                let a = f64::from(self.car_accel[st]);
                 let exit = g.car_s[slot].hi;
+                let a = f64::from(self.car_accel[st]);
                 let push = |a: f64, w: f64, out: &mut Vec<(usize, f64)>| {
-                    let (s, v) = advance(s0, v0, a, dt, vmax);
+                    let (s, v) = self.car_advance(s0, v0, a);
                     if s > exit {
                         out.push((g.car_absent(), w));
                     } else {
@@ -472,20 +472,22 @@ impl Model {
         let substeps = self.checker.steps_per_model_step(self.params.dt) as usize;
         let (es, ev) = (g.ego_s.value(d.ego_s), g.speed.value(d.ego_v));
         let ego_dims = map.vtypes.ego;
-        let car: Vec<(usize, f64, Vec<f64>)> = match d.car {
+        let car: Vec<(usize, f64, Vec<Vec<f64>>)> = match d.car {
             None => vec![],
             Some((slot, is, iv)) => {
                 let (s0, v0) = (g.car_s[slot].value(is), g.speed.value(iv));
                 let a = f64::from(self.car_accel[st]);
-                let ends: Vec<f64> = if noise_applies(v0, a) && self.noise_sd > 0.0 {
+                let path =
+                    |a: f64| -> Vec<f64> { self.car_steps(s0, v0, a).map(|x| x.0).collect() };
+                let paths: Vec<Vec<f64>> = if noise_applies(v0, a) && self.noise_sd > 0.0 {
                     NOISE_POINTS
                         .iter()
-                        .map(|(z, _)| advance(s0, v0, a + z * self.noise_sd, dt, vmax).0)
+                        .map(|(z, _)| path(a + z * self.noise_sd))
                         .collect()
                 } else {
-                    vec![advance(s0, v0, a, dt, vmax).0]
+                    vec![path(a)]
                 };
-                vec![(map.car_routes[slot], s0, ends)]
+                vec![(map.car_routes[slot], s0, paths)]
             }
         };
         let ped = d.ped.map(|(k, dir, is)| {
@@ -519,13 +521,12 @@ impl Model {
         let fracs: Vec<f64> = (1..=substeps).map(|j| j as f64 / substeps as f64).collect();
         let car_boxes: Vec<Vec<OrientedBox>> = match car.first() {
             None => vec![],
-            Some((r, s0, ends)) => ends
+            Some((r, _, paths)) => paths
                 .iter()
-                .map(|&end| {
-                    fracs
-                        .iter()
-                        .map(|f| {
-                            let (p, h) = map.routes[*r].pose(s0 + f * (end - s0));
+                .map(|path| {
+                    path.iter()
+                        .map(|&s| {
+                            let (p, h) = map.routes[*r].pose(s);
                             OrientedBox::new(p, h, map.vtypes.car.length, map.vtypes.car.width)
                         })
                         .collect()
@@ -578,14 +579,28 @@ impl Model {
 
     /// The ego's (s, v) after each simulation step of one model step under action `a`.
     fn ego_steps(&self, s: f64, v: f64, a: usize) -> impl Iterator<Item = (f64, f64)> + use<> {
-        let (accel, dt, vmax) = (
-            self.params.ego_actions[a],
-            self.params.dt,
-            self.params.speed_limit,
-        );
+        self.euler_steps(s, v, self.params.ego_actions[a])
+    }
+
+    /// A car's (s, v) after one model step at acceleration `a` from (`s`, `v`), moved as the
+    /// worlds move it: one Euler step ([`advance`]) per simulation step. One Euler step of the
+    /// model step's length stops a braking car short (by 0.7 m from 4 m/s at -9 m/s²).
+    pub fn car_advance(&self, s: f64, v: f64, a: f64) -> (f64, f64) {
+        self.car_steps(s, v, a).last().unwrap_or((s, v))
+    }
+
+    /// A car's (s, v) after each simulation step of one model step at acceleration `a`
+    /// ([`Model::car_advance`]).
+    fn car_steps(&self, s: f64, v: f64, a: f64) -> impl Iterator<Item = (f64, f64)> + use<> {
+        self.euler_steps(s, v, a)
+    }
+
+    /// (s, v) after each simulation step of one model step of [`advance`] at acceleration `a`.
+    fn euler_steps(&self, s: f64, v: f64, a: f64) -> impl Iterator<Item = (f64, f64)> + use<> {
+        let (dt, vmax) = (self.params.dt, self.params.speed_limit);
         let steps = self.checker.steps_per_model_step(dt) as usize;
         std::iter::successors(Some((s, v)), move |&(s, v)| {
-            Some(advance(s, v, accel, dt, vmax))
+            Some(advance(s, v, a, dt, vmax))
         })
         .skip(1)
         .take(steps)

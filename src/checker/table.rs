@@ -27,8 +27,9 @@ pub const FORMAT_VERSION: u32 = 1;
 /// pedestrian registration thresholds as nodes are `Resolution::registration_nodes`, part of
 /// the key; 9: the speed a standing ego reaches in one model step is a speed node; 10: a
 /// vehicle holds a crossing's kerb pedestrians until its box is off their walking area, and
-/// the ego's position where it releases them is an edge).
-pub const MODEL_VERSION: u32 = 10;
+/// the ego's position where it releases them is an edge; 11: the cars move one Euler
+/// step per simulation step within the model step, as the ego does since version 8).
+pub const MODEL_VERSION: u32 = 11;
 const SCALE: f64 = 65535.0;
 
 /// Rounds down, so stored values stay lower bounds.
