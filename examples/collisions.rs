@@ -4,7 +4,7 @@
 //!
 //! cargo run --release --example collisions [scenario] [policy] [updater] [episodes] [shown]
 //! (SHOW_STEPS=N: how many steps are shown before each collision; QMDP=presence|threshold;
-//! SEED=N; EPISODE=K; RESOLUTION=name; PED_BIRTH=p; SHIELD=budget|threshold; HOLD=interruptible|fixed; OUTCOME=timeout shows timeouts instead. "safe" is the λ-threshold set, for reference.)
+//! SEED=N; EPISODE=K; WORLD=sumo (the episodes in SUMO); RESOLUTION=name; PED_BIRTH=p; SHIELD=budget|threshold; HOLD=interruptible|fixed; OUTCOME=timeout shows timeouts instead. "safe" is the λ-threshold set, for reference.)
 
 use std::sync::Arc;
 
@@ -18,6 +18,7 @@ use safeturn::policy::{HoldMode, Policy, PolicyContext, PolicyKind, RuleBased};
 use safeturn::scenario::Scenario;
 use safeturn::scene::Outcome;
 use safeturn::sensor::Sensor;
+use safeturn::world::sumo::{SumoOptions, SumoWorld};
 use safeturn::world::{MirrorWorld, World};
 
 mod common;
@@ -66,7 +67,16 @@ fn main() -> safeturn::Result<()> {
         .safe_rl
         .clone()
         .map(|n| safeturn::policy::DecomposedQ::safe(n, table.clone(), ctx.shield).with_qmdp(qmdp));
-    let mut w = MirrorWorld::new(map.clone(), params, sc.clone());
+    // WORLD=sumo: the episodes in SUMO (the same seeds), for a collision the SUMO world had.
+    let mut w: Box<dyn World> = match std::env::var("WORLD").as_deref() {
+        Ok("sumo") => Box::new(SumoWorld::new(
+            map.clone(),
+            params,
+            sc.clone(),
+            SumoOptions::default(),
+        )?),
+        _ => Box::new(MirrorWorld::new(map.clone(), params, sc.clone())),
+    };
     let mut sensor = Sensor::new(sc.sensor)?;
     let mut upd = spec.build(&sc.sensor)?;
     let (mut collisions, mut printed) = (0, 0);
@@ -90,7 +100,7 @@ fn main() -> safeturn::Result<()> {
             updater: upd.as_mut(),
             policy: pol.as_mut(),
         };
-        let (outcome, steps) = run_episode(&mut w, ctl, &params, seed, |v| {
+        let (outcome, steps) = run_episode(w.as_mut(), ctl, &params, seed, |v| {
             let rule = RuleBased.act(&map, &params, v.belief);
             // The shield's view: the belief with the recall's road users and holds.
             recall.update(&map, &params, v.belief);
