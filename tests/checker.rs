@@ -800,6 +800,7 @@ fn a_kerb_pedestrian_is_paired_only_with_the_car_that_holds_it() {
     // out; it is not while the eastbound car stands there, and that pair models how long.
     use safeturn::belief::{Belief, Qmdp};
     let map = Map::load_default().unwrap();
+    let params = Params::default();
     let t = paper_table();
     let k = map.crossings.iter().position(|c| c.id == "C_c2").unwrap();
     let ped = ped_on(&map, 7, k, 1.5, 0.0);
@@ -857,6 +858,49 @@ fn a_kerb_pedestrian_is_paired_only_with_the_car_that_holds_it() {
     assert_eq!(long_held.kerb_holds(&map, &idx).held(ped.id), Some(k));
     assert!(long_held.surely_before_kerb(&map, &ped));
     assert!(t.ps_belief(&map, &long_held, Qmdp::Presence)[3] > plain[3] + 0.1);
+
+    // A walker who stepped out before the car came stops before it and stands there however
+    // long the car has held the crossing (SUMO e, seed 20261225, episode 4996: it stood
+    // mid-road before the eastbound car, was put back at its kerb, and the ego drove into it).
+    let stop = safeturn::behavior::walker_stops(&map, &idx, k, 1.0)
+        .filter(|&(a, _)| a != safeturn::behavior::Agent::Ego)
+        .map(|(_, x)| x)
+        .fold(f64::INFINITY, f64::min);
+    let kerb = safeturn::behavior::kerb_s(&map, k, 1.0);
+    assert!(
+        stop > kerb + 1.0 && stop < kerb + 5.0 * 0.9,
+        "{kerb} {stop}"
+    );
+    let stopped = ped_on(&map, 7, k, stop, 0.0);
+    let (shown, spans) = long_held.shield_pedestrian(&map, &params, &idx, &stopped);
+    assert_eq!(shown.on.unwrap().s, stop, "{spans:?}");
+    assert!(
+        spans.iter().any(|&(lo, hi)| lo <= stop && stop <= hi),
+        "{spans:?}"
+    );
+    // The ego's own hold rules such a walker out as before: the ego, standing on the
+    // crossing, saw whoever stepped out in front of it.
+    let ego_on = Scene {
+        ego: ego(&map, 55.19, 0.0),
+        cars: vec![],
+        ..scene.clone()
+    };
+    let ego_idx = safeturn::behavior::SceneIndex::new(&map, &ego_on);
+    let before_ego = safeturn::behavior::walker_stops(&map, &ego_idx, k, 1.0)
+        .map(|(_, x)| x)
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        before_ego > kerb + 0.2 && before_ego < kerb + 5.0 * 0.9,
+        "{kerb} {before_ego}"
+    );
+    let mut held_by_ego = vec![0.0; map.crossings.len()];
+    held_by_ego[k] = 5.0;
+    let by_ego = Belief::new(ego_on)
+        .with_ped_noise((0.3, 0.0))
+        .with_ego_holds(held_by_ego);
+    let before = ped_on(&map, 7, k, before_ego, 0.0);
+    let (shown, _) = by_ego.shield_pedestrian(&map, &params, &ego_idx, &before);
+    assert!(shown.on.unwrap().s <= kerb + 1e-9, "{:?}", shown.on);
 
     // Off the crossing the car holds nobody.
     let away = Scene {

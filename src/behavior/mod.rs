@@ -774,6 +774,44 @@ fn before_kerb(prog: f64, kerb: f64) -> bool {
     prog <= kerb + 1e-9
 }
 
+/// Where the pedestrians of crossing `k` walking in direction `dir` stop before the vehicles
+/// of `idx` that they register ([`pedestrian_speed`]), as walking progress of their centre:
+/// [`PED_VEHICLE_GAP`] and half their length short of each such vehicle's near extent; with
+/// the vehicle, the ego among them.
+pub fn walker_stops<'a>(
+    map: &'a Map,
+    idx: &'a SceneIndex,
+    k: usize,
+    dir: f64,
+) -> impl Iterator<Item = (Agent, f64)> + 'a {
+    let c = &map.crossings[k];
+    let len = c.path.length();
+    let half = map.vtypes.ped.length / 2.0;
+    idx.vehicles
+        .iter()
+        .filter(move |o| {
+            o.routes.iter().any(|m| {
+                map.routes[m.route].crossings.iter().any(|rc| {
+                    rc.crossing == k
+                        && m.s + o.length / 2.0 > rc.s - PED_VEHICLE_GAP
+                        && m.s - o.length / 2.0 < rc.s + PED_VEHICLE_GAP
+                })
+            })
+        })
+        .map(move |o| {
+            // The vehicle's extent along the crossing, in walking progress.
+            let near = crate::geometry::OrientedBox::new(o.pos, o.heading, o.length, o.width)
+                .corners()
+                .iter()
+                .map(|&q| {
+                    let s = c.path.project(q).s;
+                    if dir >= 0.0 { s } else { len - s }
+                })
+                .fold(f64::INFINITY, f64::min);
+            (o.agent, near - PED_VEHICLE_GAP - half)
+        })
+}
+
 /// Walking speed a pedestrian chooses. Before stepping onto the road it decides as the paper's
 /// pedestrians ([`kerb_wait`]). On the road it behaves as SUMO's striping pedestrians at a
 /// zebra (priority) crossing (sumo-behaviour-notes §3): they have the right of way and walk at
@@ -800,37 +838,16 @@ pub fn pedestrian_speed(
         return v;
     }
     let c = &map.crossings[on.crossing];
-    let (prog, len) = progress(c, on.s, on.dir);
+    let (prog, _) = progress(c, on.s, on.dir);
     if prog >= crossing_exit(c, on.dir) {
         return pp.v_walk; // past the road: walk off
     }
     let half = map.vtypes.ped.length / 2.0;
-    let mut stop = f64::INFINITY;
-    for o in &idx.vehicles {
-        let registered = o.routes.iter().any(|m| {
-            map.routes[m.route].crossings.iter().any(|rc| {
-                rc.crossing == on.crossing
-                    && m.s + o.length / 2.0 > rc.s - PED_VEHICLE_GAP
-                    && m.s - o.length / 2.0 < rc.s + PED_VEHICLE_GAP
-            })
-        });
-        if !registered {
-            continue;
-        }
-        // The vehicle's extent along the crossing, in walking progress.
-        let near = crate::geometry::OrientedBox::new(o.pos, o.heading, o.length, o.width)
-            .corners()
-            .iter()
-            .map(|&q| {
-                let s = c.path.project(q).s;
-                if on.dir >= 0.0 { s } else { len - s }
-            })
-            .fold(f64::INFINITY, f64::min)
-            - PED_VEHICLE_GAP;
-        if near >= prog + half {
-            stop = stop.min(near - half); // ahead; one already beside or past it walks on
-        }
-    }
+    // Ahead: one already beside or past a vehicle walks on.
+    let mut stop = walker_stops(map, idx, on.crossing, on.dir)
+        .map(|(_, x)| x)
+        .filter(|&x| x >= prog)
+        .fold(f64::INFINITY, f64::min);
     if !stop.is_finite() {
         return pp.v_walk;
     }

@@ -377,6 +377,24 @@ impl Belief {
         kerb + PAST_KERB_MIN_SPEED * self.hold_time(k)
     }
 
+    /// [`Belief::walkers_from`] for walkers in direction `dir` among the vehicles of `idx`:
+    /// no further than where they stop before a vehicle standing across their way
+    /// ([`crate::behavior::walker_stops`]). A walker who stepped out before the hold and was
+    /// stopped by it stands there (SUMO e, seed 20261225, episode 4996: a walker stood
+    /// mid-road for seconds before a car that waited for it, and was put back at its kerb).
+    fn walkers_from_in(
+        &self,
+        map: &Map,
+        idx: &crate::behavior::SceneIndex,
+        kerb: f64,
+        k: usize,
+        dir: f64,
+    ) -> f64 {
+        crate::behavior::walker_stops(map, idx, k, dir)
+            .filter(|&(agent, x)| agent != crate::behavior::Agent::Ego && x >= kerb)
+            .fold(self.walkers_from(kerb, k), |m, (_, x)| m.min(x))
+    }
+
     /// Pedestrian `p` as the shield evaluates it: its nominal position, and the arcs of its
     /// crossing (lo, hi, in path arc length) where it may truly be, over which the shield
     /// takes the worst P_S. Those are its noise interval ([`Belief::ped_margin`]) less what
@@ -434,7 +452,7 @@ impl Belief {
                 ));
                 // Observed short of its kerb point, it may be a walker just past it, unless
                 // the crossing has been held since it could have stepped there.
-                let walkers_from = self.walkers_from(kerb, on.crossing);
+                let walkers_from = self.walkers_from_in(map, idx, kerb, on.crossing, dir);
                 if at + margin > walkers_from {
                     spans.push((walkers_from, at + margin));
                 }
@@ -442,7 +460,7 @@ impl Belief {
         } else if margin == 0.0 {
             spans.push((at, at)); // exact: nothing to rule out
         } else {
-            let gap = (kerb, self.walkers_from(kerb, on.crossing));
+            let gap = (kerb, self.walkers_from_in(map, idx, kerb, on.crossing, dir));
             let (lo, hi) = (at - margin, at + margin);
             if gap.1 <= gap.0 {
                 spans.push((lo, hi));
