@@ -7,7 +7,7 @@ use safeturn::behavior::{
     pedestrian_speed, stop_accel, ttc_with_accel,
 };
 use safeturn::geometry::{OrientedBox, v2};
-use safeturn::map::Map;
+use safeturn::map::{Map, RouteCrossing};
 use safeturn::params::Params;
 use safeturn::scene::{Car, EgoState, OnCrossing, Pedestrian, Scene};
 
@@ -445,23 +445,34 @@ fn car_yields_to_a_crossing_pedestrian() {
     assert!(done >= 0.0, "not for one who has crossed: {done}");
 }
 
-#[test]
-fn a_turning_ego_whose_corner_is_over_the_walking_area_holds_the_kerb_pedestrians() {
-    let m = map();
-    let p = Params::default();
-    let c2 = m.crossing_by_id("C_c2").unwrap();
+/// The ego's crossing `id` (its index and where the ego's route meets it) and whether the
+/// ego's box, its centre at `s`, is over the crossing's walking area.
+fn ego_crossing<'a>(
+    m: &'a Map,
+    p: &Params,
+    id: &str,
+) -> (usize, RouteCrossing, impl Fn(f64) -> bool + 'a) {
+    let k = m.crossing_by_id(id).unwrap();
     let rc = *m
         .ego()
         .crossings
         .iter()
-        .find(|rc| rc.crossing == c2)
+        .find(|rc| rc.crossing == k)
         .unwrap();
-    let front_on_edge = rc.s - rc.half_extent - m.vtypes.ego.length / 2.0;
-    let area = safeturn::behavior::walking_area(&m, &p, c2);
-    let over = |s: f64| {
-        let e = ego_at(&m, s, 0.0);
+    let area = safeturn::behavior::walking_area(m, p, k);
+    let over = move |s: f64| {
+        let e = ego_at(m, s, 0.0);
         OrientedBox::new(e.pos, e.heading, m.vtypes.ego.length, m.vtypes.ego.width).overlaps(&area)
     };
+    (k, rc, over)
+}
+
+#[test]
+fn a_turning_ego_whose_corner_is_over_the_walking_area_holds_the_kerb_pedestrians() {
+    let m = map();
+    let p = Params::default();
+    let (c2, rc, over) = ego_crossing(&m, &p, "C_c2");
+    let front_on_edge = rc.s - rc.half_extent - m.vtypes.ego.length / 2.0;
     let kerb = m.crossings[c2].road_start - m.vtypes.ped.length / 2.0;
     // Turning onto the west arm, the standing ego's corner is over the walkers' part of the
     // crossing 0.3 m before its front reaches the near edge (mirror e, seed 1, episode 805:
@@ -483,19 +494,8 @@ fn a_turning_ego_whose_corner_is_over_the_walking_area_holds_the_kerb_pedestrian
 fn a_turning_ego_holds_the_kerb_pedestrians_until_its_rear_corner_leaves_the_walking_area() {
     let m = map();
     let p = Params::default();
-    let c1 = m.crossing_by_id("C_c1").unwrap();
-    let rc = *m
-        .ego()
-        .crossings
-        .iter()
-        .find(|rc| rc.crossing == c1)
-        .unwrap();
+    let (c1, rc, over) = ego_crossing(&m, &p, "C_c1");
     let rear_on_edge = rc.s + rc.half_extent + m.vtypes.ego.length / 2.0;
-    let area = safeturn::behavior::walking_area(&m, &p, c1);
-    let over = |s: f64| {
-        let e = ego_at(&m, s, 0.0);
-        OrientedBox::new(e.pos, e.heading, m.vtypes.ego.length, m.vtypes.ego.width).overlaps(&area)
-    };
     // Turning left, the ego's rear passes C_c1's far edge while its corner is still over the
     // walkers' band (mirror e, seed 20261225, episode 535: released at 48.38 m, they stepped
     // out towards the ego standing there); 0.6 m further on it is clear of them.

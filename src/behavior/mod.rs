@@ -517,8 +517,9 @@ const ON_CROSSING_TOLERANCE: f64 = 0.1;
 /// not stepped onto the road of crossing `k` waits at the kerb while a vehicle whose route
 /// crosses it is on the crossing (its front past the near edge and its rear short of the far
 /// one, or its box over the crossing's walking area: a turning vehicle's corner reaches the
-/// walkers before its front does and leaves them after its rear does), or moves towards it and would reach its near edge within
-/// `ttc_wait` at its current speed. The ego counts as any vehicle.
+/// walkers before its front does and leaves them after its rear does), or moves towards it
+/// and would reach its near edge within `ttc_wait` at its current speed. The ego counts as any
+/// vehicle.
 pub fn kerb_wait(map: &Map, params: &Params, idx: &SceneIndex, k: usize) -> bool {
     let mut area = None;
     idx.vehicles
@@ -776,8 +777,8 @@ fn before_kerb(prog: f64, kerb: f64) -> bool {
 
 /// Where the pedestrians of crossing `k` walking in direction `dir` stop before the vehicles
 /// of `idx` that they register ([`pedestrian_speed`]), as walking progress of their centre:
-/// [`PED_VEHICLE_GAP`] and half their length short of each such vehicle's near extent; with
-/// the vehicle, the ego among them.
+/// [`PED_VEHICLE_GAP`] and half their length short of each such vehicle's near extent, each
+/// with the vehicle's agent (the ego is among them).
 pub fn walker_stops<'a>(
     map: &'a Map,
     idx: &'a SceneIndex,

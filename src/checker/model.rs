@@ -78,7 +78,7 @@ pub struct Model {
     /// Scene parameters at the model step (`dt` replaced by the model's).
     model_params: Params,
     /// Per state: the car's rule-based acceleration, held for the model step as the ego's
-    /// action is ([`Model::car_steps`]), and the pedestrian's speed.
+    /// action is ([`Model::car_advance`]), and the pedestrian's speed.
     car_accel: Vec<f32>,
     ped_speed: Vec<f32>,
     /// Per state with the ego at rest: the pedestrian's mean speed over the model step when the
@@ -478,7 +478,7 @@ impl Model {
                 let (s0, v0) = (g.car_s[slot].value(is), g.speed.value(iv));
                 let a = f64::from(self.car_accel[st]);
                 let path =
-                    |a: f64| -> Vec<f64> { self.car_steps(s0, v0, a).map(|x| x.0).collect() };
+                    |a: f64| -> Vec<f64> { self.euler_steps(s0, v0, a).map(|x| x.0).collect() };
                 let paths: Vec<Vec<f64>> = if noise_applies(v0, a) && self.noise_sd > 0.0 {
                     NOISE_POINTS
                         .iter()
@@ -586,16 +586,11 @@ impl Model {
     /// worlds move it: one Euler step ([`advance`]) per simulation step. One Euler step of the
     /// model step's length stops a braking car short (by 0.7 m from 4 m/s at -9 m/s²).
     pub fn car_advance(&self, s: f64, v: f64, a: f64) -> (f64, f64) {
-        self.car_steps(s, v, a).last().unwrap_or((s, v))
+        self.euler_steps(s, v, a).last().unwrap_or((s, v))
     }
 
-    /// A car's (s, v) after each simulation step of one model step at acceleration `a`
-    /// ([`Model::car_advance`]).
-    fn car_steps(&self, s: f64, v: f64, a: f64) -> impl Iterator<Item = (f64, f64)> + use<> {
-        self.euler_steps(s, v, a)
-    }
-
-    /// (s, v) after each simulation step of one model step of [`advance`] at acceleration `a`.
+    /// (s, v) after each simulation step of one model step of [`advance`] at acceleration `a`:
+    /// how the ego and the car move within it.
     fn euler_steps(&self, s: f64, v: f64, a: f64) -> impl Iterator<Item = (f64, f64)> + use<> {
         let (dt, vmax) = (self.params.dt, self.params.speed_limit);
         let steps = self.checker.steps_per_model_step(dt) as usize;
