@@ -85,6 +85,7 @@ fn main() -> safeturn::Result<()> {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(1);
+    let show_pairs = std::env::var("PAIRS").is_ok();
     let only: Option<u64> = std::env::var("EPISODE").ok().and_then(|v| v.parse().ok());
     for ep in 0..episodes {
         if only.is_some_and(|k| k != ep) {
@@ -149,7 +150,7 @@ fn main() -> safeturn::Result<()> {
                         .iter()
                         .flatten()
                         .map(|c| match c.route {
-                            Some((r, s)) => format!("{}@{s:.0}v{:.0}", map.routes[r].id, c.speed),
+                            Some((r, s)) => format!("{}@{s:.1}v{:.1}", map.routes[r].id, c.speed),
                             None => format!("({:.0},{:.0})v{:.0}", c.pos.x, c.pos.y, c.speed),
                         })
                         .collect();
@@ -171,7 +172,7 @@ fn main() -> safeturn::Result<()> {
                         .flatten()
                         .find_map(|p| p.on)
                         .map_or(String::new(), |o| {
-                            format!(" {}@{:.1}", map.crossings[o.crossing].id, o.s)
+                            format!(" {}@{:.1}d{:+}", map.crossings[o.crossing].id, o.s, o.dir)
                         });
                     format!(
                         "p{}:{:.2}/{}{}{at}",
@@ -182,6 +183,44 @@ fn main() -> safeturn::Result<()> {
                     )
                 }))
                 .collect();
+            if show_pairs {
+                for p in &v.observation.scene.pedestrians {
+                    let truth = v.truth.pedestrians.iter().find(|t| t.id == p.id);
+                    log.push(format!(
+                        "      obs ped {} at ({:.2}, {:.2}) heading {:.0}° on {:?} | truth at {:?} heading {:?}",
+                        p.id,
+                        p.pos.x,
+                        p.pos.y,
+                        p.heading.to_degrees(),
+                        p.on.map(|o| (o.crossing, o.dir, (o.s * 100.0).round() / 100.0, (o.t * 100.0).round() / 100.0)),
+                        truth.map(|t| ((t.pos.x * 100.0).round() / 100.0, (t.pos.y * 100.0).round() / 100.0)),
+                        truth.map(|t| t.heading.to_degrees().round()),
+                    ));
+                }
+                // PAIRS=1: every decomposed pair of the shield's most likely scene.
+                let seen = augmented.as_ref().unwrap_or(v.belief);
+                let scene = seen.most_likely();
+                for (c, p) in safeturn::checker::shield_pairs(&map, scene) {
+                    let ps = table.ps_pair(&map, scene, c, p);
+                    if ps.iter().any(|&x| x < 0.99) {
+                        log.push(format!(
+                            "      pair car {:?} ped {:?}: {ps:.3?}",
+                            c.map(|c| (
+                                c.id,
+                                c.route.map(|(r, s)| (
+                                    map.routes[r].id.clone(),
+                                    (s * 10.0).round() / 10.0
+                                )),
+                                (c.speed * 10.0).round() / 10.0
+                            )),
+                            p.map(|p| (
+                                p.id,
+                                p.on.map(|o| (o.crossing, o.dir, (o.s * 10.0).round() / 10.0))
+                            )),
+                        ));
+                    }
+                }
+            }
             log.push(format!(
                 "  step {:>3} ego s {:.2} v {:.2} | rule {} act {} | P_S {:.3?} safe {:?} | Q {:.4?} | cars {:?} peds {:?} | tracks {:?}",
                 v.truth.step, v.truth.ego.s, v.truth.ego.speed, rule, v.action, ps, mask, q,

@@ -3,6 +3,7 @@
 //! and the last states of a few failing walks.
 //!
 //! cargo run --release --example model_walk -- EGO_S EGO_V [ROUTE CAR_S CAR_V] [WALKS]
+//! (ROUTE `-`: no car; `ACTION=a[:n]`: action a for the first n model steps, then the safest)
 //! (`PED="C_c2 0 4.8"`: a pedestrian on a crossing, direction slot, position; `SHOW_GOAL=1`:
 //! also print the first walk that reaches the goal, to see how the model leaves a standstill)
 
@@ -41,7 +42,7 @@ fn main() -> safeturn::Result<()> {
     g.ego_weights(num(0, 41.0), num(1, 0.0), &mut w);
     let e0 = w.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
     let mut cw = Vec::new();
-    if let Some(route) = args.get(2) {
+    if let Some(route) = args.get(2).filter(|r| r.as_str() != "-") {
         let r = map.route_by_id(route).expect("route");
         let slot = map
             .car_routes
@@ -74,6 +75,18 @@ fn main() -> safeturn::Result<()> {
         Err(_) => g.ped_absent(),
     };
     let start = g.state(e0, c0, p0);
+    // ACTION=a[:n]: take action a for the first n model steps (default 1), then the safest.
+    let (forced, forced_steps) = match std::env::var("ACTION") {
+        Ok(v) => {
+            let mut it = v.split(':');
+            let a: usize = it
+                .next()
+                .and_then(|x| x.parse().ok())
+                .expect("ACTION=a[:n]");
+            (Some(a), it.next().and_then(|x| x.parse().ok()).unwrap_or(1))
+        }
+        Err(_) => (None, 0),
+    };
     let mut goal_shown = std::env::var("SHOW_GOAL").is_err();
     let walks = num(5, 2000.0) as u64;
     let mut r = rng(7, Stream::World);
@@ -114,7 +127,10 @@ fn main() -> safeturn::Result<()> {
                 break;
             }
             let row: [f64; 4] = std::array::from_fn(|a| dequantize(t.row(st)[a]));
-            let a = safest_action(&row);
+            let a = match forced {
+                Some(a) if path.len() <= forced_steps => a,
+                _ => safest_action(&row),
+            };
             model.successors(st, &mut sc);
             let e = pick(&mut r, &sc.ego[a]);
             let k = {

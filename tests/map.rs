@@ -234,8 +234,14 @@ fn a_pedestrian_walking_off_a_crossing_sideways_is_leaving_it() {
     // Within the noise of the centre line the sign of the offset is not known: no call.
     let (near, _) = c.path.to_world(c.road_start - 0.5, -0.6);
     assert_eq!(m.match_crossing_within(near, south, 1.0).unwrap().dir, 1.0);
-    // On the road a sideways step does not make it leave.
-    let (on_road, _) = c.path.to_world(c.road_start + 1.0, -1.82);
+    // Observed on the road within the noise of its kerb, the same motion may be the walk
+    // over the walking area: leaving (SUMO e at seed 20261240, episodes 924 and 8927, where
+    // the sign of a heading perpendicular to the crossing, cos 90° = 6e-17, turned it round).
+    let (kerb, _) = c.path.to_world(c.road_start + 0.22, -2.04);
+    let seen = m.match_crossing_within(kerb, south, 1.0).unwrap();
+    assert_eq!((seen.crossing, seen.dir), (c1, -1.0));
+    // Farther on the road than the noise reaches, a sideways step does not make it leave.
+    let (on_road, _) = c.path.to_world(c.road_start + 1.5, -1.82);
     assert_eq!(
         m.match_crossing_within(on_road, south, 1.0).unwrap().dir,
         1.0

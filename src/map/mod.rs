@@ -929,9 +929,9 @@ impl Map {
     /// The crossing a pedestrian pose belongs to, if any: of those within reach, the ones
     /// the pedestrian walks along (its heading within 45° of the path, either way) first,
     /// then the nearest centre line. Where two crossings meet at a corner, a position alone
-    /// does not tell them apart. A pedestrian off the road part that walks sideways away from
-    /// the centre line (SUMO's, on its way over the walking area to its sidewalk) is leaving:
-    /// its direction points away from the road.
+    /// does not tell them apart. A pedestrian off the road part (within `slack`) that walks
+    /// sideways away from the centre line (SUMO's, on its way over the walking area to its
+    /// sidewalk) is leaving: its direction points away from the road.
     pub fn match_crossing(&self, pos: Vec2, heading: f64) -> Option<CrossingMatch> {
         self.match_crossing_within(pos, heading, 0.0)
     }
@@ -959,17 +959,22 @@ impl Map {
             let better =
                 best.is_none_or(|(b_aligned, b)| (aligned, -f.t.abs()) > (b_aligned, -b.t.abs()));
             if better {
-                // Off the road and walking sideways, away from the centre line (by more than
-                // the noise can flip): it is leaving the crossing, whatever the sign of `along`.
+                // Off the road (within the noise) and walking sideways, away from the centre
+                // line (by more than the noise can flip): it is leaving the crossing, whatever
+                // the sign of `along`.
                 let sideways = Vec2::new(-axis.y, axis.x).dot(&walk);
-                let off_road = f.s < c.road_start || f.s > c.road_end;
+                let off_road = f.s < c.road_start + slack || f.s > c.road_end - slack;
                 let leaving = !aligned
                     && off_road
                     && f.t.abs() > slack
                     && sideways * f.t > 0.0
                     && sideways.abs() >= std::f64::consts::FRAC_1_SQRT_2;
                 let dir = if leaving {
-                    if f.s < c.road_start { -1.0 } else { 1.0 }
+                    if f.s < (c.road_start + c.road_end) / 2.0 {
+                        -1.0
+                    } else {
+                        1.0
+                    }
                 } else if along >= 0.0 {
                     1.0
                 } else {
