@@ -113,6 +113,11 @@ impl Default for Params {
 }
 
 impl Params {
+    /// The farthest the ego moves in one world step (m): the speed limit for `dt`.
+    pub fn ego_step(&self) -> f64 {
+        self.speed_limit * self.dt
+    }
+
     /// Index of the discrete ego action nearest to a continuous acceleration.
     pub fn nearest_action(&self, accel: f64) -> usize {
         let mut best = 0;

@@ -965,3 +965,69 @@ fn transitions_sum_to_the_actions_values() {
         checked += 1;
     }
 }
+
+#[test]
+fn a_car_standing_within_the_noise_past_its_wait_point_is_taken_to_wait_there() {
+    // Scenario e's gridlock: the ego stands in the junction, an eastbound car waits for it at
+    // its wait point (44.4 m). Observed 0.5 m further on (the sensor's σ), interpolation
+    // between the wait node and the next (where a car no longer waits and drives into the
+    // ego) would weigh the noise as a collision; the shield takes it at its wait point.
+    use safeturn::belief::{Belief, Qmdp, STANDING_SPEED};
+    let map = Map::load_default().unwrap();
+    let t = paper_table();
+    let we = map.route_by_id("WE").unwrap();
+    let car = |s: f64, speed: f64| {
+        let (pos, heading) = map.routes[we].pose(s);
+        Car {
+            id: 3,
+            pos,
+            heading,
+            speed,
+            route: Some((we, s)),
+        }
+    };
+    let scene = |ego_s: f64, c: Car| Scene {
+        step: 0,
+        ego: ego(&map, ego_s, 0.0),
+        cars: vec![c],
+        pedestrians: vec![],
+        obstacles: vec![],
+    };
+    let at_wait = scene(50.38, car(44.4, 0.0));
+    let seen = scene(50.38, car(44.9, 0.3));
+    let exact = t.ps_scene(&map, &at_wait);
+    assert!(exact[3] > 0.99, "waiting car: {exact:?}");
+    let raw = t.ps_scene(&map, &seen);
+    assert!(raw[3] < 0.9, "the observation as it is: {raw:?}");
+    let noisy = |s: Scene| Belief::new(s).with_ped_noise((0.5, 0.0));
+    let shielded = t.ps_belief(&map, &noisy(seen.clone()), Qmdp::Presence);
+    assert!(
+        (shielded[3] - exact[3]).abs() < 1e-9,
+        "{shielded:?} / {exact:?}"
+    );
+    // Not when it moves, nor without noise, nor beyond the noise, nor where it does not wait
+    // for the ego (the ego before the junction: the priority car goes).
+    let moving = scene(50.38, car(44.9, STANDING_SPEED + 0.5));
+    let b = noisy(moving.clone());
+    assert_eq!(
+        b.shield_car(&map, &t.meta.params, &moving.cars[0]),
+        moving.cars[0]
+    );
+    let perfect = Belief::new(seen.clone());
+    assert_eq!(
+        perfect.shield_car(&map, &t.meta.params, &seen.cars[0]),
+        seen.cars[0]
+    );
+    let far = scene(50.38, car(45.6, 0.0));
+    assert_eq!(
+        noisy(far.clone()).shield_car(&map, &t.meta.params, &far.cars[0]),
+        far.cars[0]
+    );
+    let free = scene(41.0, car(44.9, 0.0));
+    assert_eq!(
+        noisy(free.clone()).shield_car(&map, &t.meta.params, &free.cars[0]),
+        free.cars[0]
+    );
+    let snapped = noisy(seen.clone()).shield_car(&map, &t.meta.params, &seen.cars[0]);
+    assert_eq!(snapped.route, Some((we, 44.4)));
+}

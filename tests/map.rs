@@ -247,3 +247,34 @@ fn a_pedestrian_walking_off_a_crossing_sideways_is_leaving_it() {
         1.0
     );
 }
+
+#[test]
+fn a_car_ahead_on_the_egos_exit_lane_stays_until_the_ego_cannot_reach_it() {
+    // SUMO a, seed 20261250, episode 435: an EW car no longer read 2 m ahead of the ego at
+    // its goal. On the ego's exit lane a car leaves the worlds once its rear is past the
+    // ego's front at the goal plus one step; elsewhere once its rear is past the window.
+    let m = map();
+    let params = safeturn::params::Params::default();
+    let half = m.vtypes.car.length / 2.0;
+    let step = params.ego_step();
+    let ego = m.ego();
+    for &r in &m.car_routes {
+        let route = &m.routes[r];
+        let exit = m.car_exit_s(r, step);
+        if m.shares_ego_exit(r) {
+            let goal = route.path.project(ego.path.point_at(ego.window_exit_s)).s;
+            let reach = goal + m.vtypes.ego.length / 2.0 + step;
+            assert!((exit - half - reach).abs() < 1e-9, "{}: {exit}", route.id);
+            assert!(exit > route.window_exit_s + half);
+        } else {
+            assert_eq!(exit, route.window_exit_s + half, "{}", route.id);
+        }
+    }
+    let ew = m.route_by_id("EW").unwrap();
+    assert!(m.shares_ego_exit(ew));
+    assert!(!m.shares_ego_exit(m.route_by_id("WE").unwrap()));
+    // The checker's model keeps it as long.
+    let g = safeturn::checker::Grid::new(&m, &safeturn::checker::CheckerParams::default(), &params);
+    let slot = m.car_routes.iter().position(|&r| r == ew).unwrap();
+    assert!((g.car_s[slot].hi - m.car_exit_s(ew, step)).abs() < 1e-9);
+}

@@ -629,32 +629,41 @@ fn pedestrians_wait_at_the_kerb_for_an_ego_standing_on_the_crossing() {
     let map = Map::load_default().unwrap();
     let line = map.ego().stop_line_s;
     let c1 = map.crossing_by_id("C_c1").unwrap();
-    // Ego front 3 m onto the south crossing (SUMO's pedestrians register it from about 1.3 m;
-    // from the east they still walk into its front corner up to about 2.1 m), standing.
-    for dir in [-1.0, 1.0] {
+    // Ego front 2 and 3 m onto the south crossing (SUMO's pedestrians register it from about
+    // 1.3 m; from the east they still walk into its front corner up to about 2.1 m), standing.
+    // SUMO moves a held person a few centimetres past its kerb point; it stays held (SUMO e
+    // seed 20261250, episode 483, front 2 m on).
+    for (front, dir, n) in [(2.0, -1.0, 3), (3.0, -1.0, 1), (3.0, 1.0, 1)] {
         let mut w = world(empty(), SumoOptions::default());
         w.reset(6).unwrap();
-        while w.scene().ego.s < line + 3.0 - 2.0 - 0.05 {
+        while w.scene().ego.s < line + front - 2.0 - 0.05 {
             let v = w.scene().ego.speed;
             w.step(if v < 1.0 { 2.0 } else { 0.0 }).unwrap();
         }
         while w.scene().ego.speed > 0.0 {
             w.step(-4.0).unwrap();
         }
-        w.add_pedestrian(c1, dir).unwrap();
-        for _ in 0..150 {
+        for _ in 0..n {
+            w.add_pedestrian(c1, dir).unwrap();
+            w.step(0.0).unwrap();
+        }
+        for _ in 0..300 {
             w.step(0.0).unwrap();
             for p in &w.scene().pedestrians {
                 assert!(
                     p.pos.x.abs() >= 2.5,
-                    "the pedestrian (dir {dir}) walked onto the road: {:?}",
+                    "the pedestrian (dir {dir}, ego front {front} m on) walked onto the road: {:?}",
                     p.pos
                 );
             }
         }
         assert_eq!(w.outcome(), Outcome::Running);
         assert_eq!(w.stats().sumo_collisions, 0);
-        assert_eq!(w.scene().pedestrians.len(), 1, "it waits (dir {dir})");
+        assert_eq!(
+            w.scene().pedestrians.len(),
+            n,
+            "they wait (dir {dir}, front {front})"
+        );
     }
 }
 
@@ -808,4 +817,53 @@ fn sumo_cars_carry_the_acceleration_noise() {
     let mean = r.iter().sum::<f64>() / n;
     let sd = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
     assert!((1.3..2.8).contains(&sd), "noise s.d. {sd} over {n} steps");
+}
+
+#[test]
+fn traced_sumo_collisions_stay_fixed() {
+    if !sumo_installed() {
+        return;
+    }
+    let _g = lock();
+    // Every SUMO collision of a masked policy traced so far (docs/checker.md), replayed:
+    // (scenario, policy, seed, episode).
+    let traced = [
+        ("e", "safe-rl", 20_261_225, 4563), // walker on a corner's walking area
+        ("e", "safe-rl", 20_261_225, 4996), // walker stopped mid-road before a car
+        ("e", "safe-rl", 20_261_240, 924),  // sideways walker turned round by cos 90°
+        ("e", "safe-rl", 20_261_240, 8927), // the same
+        ("e", "safe-rl", 20_261_250, 483),  // a held person moved past its kerb by SUMO
+        ("a", "safe-rl", 20_261_250, 435),  // a car ahead on the exit lane, no longer read
+        ("a", "safe-rl", 20_261_250, 4524), // the same
+    ];
+    for (sc, policy, seed, episode) in traced {
+        let out = Command::new(bin())
+            .args([
+                "run",
+                "--world",
+                "sumo",
+                "--scenario",
+                sc,
+                "--policy",
+                policy,
+            ])
+            .args([
+                "--seed",
+                &seed.to_string(),
+                "--episode",
+                &episode.to_string(),
+            ])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{sc} {seed} {episode}: {text}");
+        let line = text
+            .lines()
+            .find(|l| l.contains(&format!("episode {episode}:")))
+            .unwrap_or_else(|| panic!("no outcome line: {text}"));
+        assert!(
+            !line.to_lowercase().contains("collision"),
+            "{sc} {policy} seed {seed} episode {episode}: {line}"
+        );
+    }
 }

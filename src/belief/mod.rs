@@ -301,6 +301,44 @@ impl Belief {
         }
     }
 
+    /// A car as the shield evaluates it. One that stands (observed at most
+    /// [`STANDING_SPEED`]) within the sensor's noise margin past a stop point of its route at
+    /// which the shared rules hold it for the ego (`behavior::car_stop_for_ego`) is that car
+    /// waiting at the point: both worlds' cars wait for the ego exactly there, and just past
+    /// it a car no longer waits, so the table's next node (a car driving into an ego that stands
+    /// in the junction) would weigh an observation's noise as a collision (docs/checker.md,
+    /// "Version 12"). Otherwise the car as observed.
+    pub fn shield_car(&self, map: &Map, params: &crate::params::Params, car: &Car) -> Car {
+        let Some((r, s)) = car.route else {
+            return *car;
+        };
+        let band = self.noise_margin(map, car.pos);
+        if band == 0.0 || car.speed > STANDING_SPEED {
+            return *car;
+        }
+        let ego_s = self.scene.ego.s;
+        let wait = crate::checker::grid::car_stop_points(map, r, params.car.stop_margin)
+            .into_iter()
+            .filter(|&p| s > p && s <= p + band)
+            .find(|&p| {
+                crate::behavior::car_stop_for_ego(map, params, r, p, 0.0, ego_s)
+                    .is_some_and(|d| d <= params.car.stop_margin + 1e-6)
+            });
+        match wait {
+            Some(p) => {
+                let (pos, heading) = map.routes[r].pose(p);
+                Car {
+                    pos,
+                    heading,
+                    speed: 0.0,
+                    route: Some((r, p)),
+                    ..*car
+                }
+            }
+            None => *car,
+        }
+    }
+
     /// [`PED_MARGIN_SIGMAS`] σ of the sensor's position noise at `pos`'s range from the ego's
     /// front (0 for a belief without noise).
     fn noise_margin(&self, map: &Map, pos: Vec2) -> f64 {
@@ -630,6 +668,11 @@ impl Belief {
         }
     }
 }
+
+/// The fastest a car may be observed and still count as standing for [`Belief::shield_car`]
+/// (m/s): one σ of the evaluation sensor's speed noise (a standing car is observed at most
+/// this fast in 84 % of the steps).
+pub const STANDING_SPEED: f64 = 0.5;
 
 /// The slowest a pedestrian past its kerb point is taken to walk (m/s) when its position is
 /// bounded from the time the ego has held its crossing ([`Belief::shield_pedestrian`]): both

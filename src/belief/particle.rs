@@ -224,7 +224,7 @@ impl ParticleUpdater {
                 };
                 *v = (*v + a * dt).clamp(0.0, self.cfg.speed_limit);
                 *s += *v * dt;
-                *s - map.vtypes.car.length / 2.0 <= map.routes[*route].window_exit_s
+                *s <= map.car_exit_s(*route, self.cfg.speed_limit * dt)
             }
             Particle::Ped {
                 crossing,

@@ -406,15 +406,22 @@ impl Grid {
             .iter()
             .map(|&r| {
                 let route = &map.routes[r];
+                // A car past the window on another exit lane than the ego's can no longer
+                // meet it; on the ego's it can until it leaves the worlds (`Map::car_exit_s`).
+                let hi = if map.shares_ego_exit(r) {
+                    map.car_exit_s(r, params.ego_step())
+                } else {
+                    route.window_exit_s
+                };
                 if res.stop_nodes {
                     Axis::anchored(
                         route.window_entry_s,
-                        route.window_exit_s,
+                        hi,
                         &car_stop_points(map, r, stop_margin),
                         res.pos,
                     )
                 } else {
-                    Axis::covering(route.window_entry_s, route.window_exit_s, res.pos)
+                    Axis::covering(route.window_entry_s, hi, res.pos)
                 }
             })
             .collect();

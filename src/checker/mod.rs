@@ -343,6 +343,8 @@ impl PsTable {
         ped: Option<&Pedestrian>,
     ) -> ([f64; 4], [f64; 4]) {
         let scene = belief.most_likely();
+        let car = car.map(|c| belief.shield_car(map, &self.meta.params, c));
+        let car = car.as_ref();
         match ped {
             Some(p) => {
                 let (p, spans) = belief.shield_pedestrian(map, &self.meta.params, idx, p);

@@ -28,8 +28,10 @@ pub const FORMAT_VERSION: u32 = 1;
 /// the key; 9: the speed a standing ego reaches in one model step is a speed node; 10: a
 /// vehicle holds a crossing's kerb pedestrians until its box is off their walking area, and
 /// the ego's position where it releases them is an edge; 11: the cars move one Euler
-/// step per simulation step within the model step, as the ego does since version 8).
-pub const MODEL_VERSION: u32 = 11;
+/// step per simulation step within the model step, as the ego does since version 8; 12: a
+/// car on the ego's exit lane stays in the model until it leaves the worlds, past the
+/// farthest the ego's front reaches before its goal, `Map::car_exit_s`).
+pub const MODEL_VERSION: u32 = 12;
 const SCALE: f64 = 65535.0;
 
 /// Rounds down, so stored values stay lower bounds.

@@ -863,6 +863,29 @@ impl Map {
         &self.routes[self.ego_route]
     }
 
+    /// Whether route `r` ends on the ego's exit lane: a car on it can be ahead of the ego
+    /// when the ego reaches its goal.
+    pub fn shares_ego_exit(&self, r: RouteId) -> bool {
+        r != self.ego_route && self.routes[r].lanes.last() == self.ego().lanes.last()
+    }
+
+    /// Where a car of route `r` leaves the worlds (its centre's arc length): once its rear is
+    /// past the window's exit and, on the ego's exit lane, past the farthest the ego's front
+    /// reaches before the episode ends (its goal plus `ego_step`, one world step at the speed
+    /// limit). Until then the ego can run into it (SUMO a, seed 20261250, episode 435: an EW
+    /// car no longer read 2 m ahead of the ego at its goal).
+    pub fn car_exit_s(&self, r: RouteId, ego_step: f64) -> f64 {
+        let route = &self.routes[r];
+        let half = self.vtypes.car.length / 2.0;
+        let past_window = route.window_exit_s + half;
+        if !self.shares_ego_exit(r) {
+            return past_window;
+        }
+        let ego = self.ego();
+        let goal = route.path.project(ego.path.point_at(ego.window_exit_s)).s;
+        past_window.max(goal + self.vtypes.ego.length / 2.0 + ego_step + half)
+    }
+
     pub fn in_window(&self, p: Vec2) -> bool {
         let c = self.junction.center;
         (p.x - c.x).abs() <= self.window && (p.y - c.y).abs() <= self.window

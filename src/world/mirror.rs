@@ -227,10 +227,10 @@ impl World for MirrorWorld {
         }
 
         // Leave the window; then appear.
-        let car_len = map.vtypes.car.length;
+        let ego_step = self.params.ego_step();
         self.scene.cars.retain(|c| {
             let (r, s) = c.route.unwrap();
-            s - car_len / 2.0 <= map.routes[r].window_exit_s
+            s <= map.car_exit_s(r, ego_step)
         });
         self.scene.pedestrians.retain(|ped| {
             ped.on

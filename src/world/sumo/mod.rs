@@ -133,6 +133,9 @@ const HELD_SPEED_MODE: i32 = 27;
 /// (measured: at 1.0 m it refuses even a standing car, at 1.5 m it accepts 0.33 m/s).
 const INSERT_MARGIN: f64 = 0.5;
 
+/// How far past its kerb point (m, along its walk) SUMO may move a person it holds there.
+const SUMO_KERB_JITTER: f64 = 0.3;
+
 /// A pedestrian's end of a crossing: the sidewalk edge there and the junction-side position.
 #[derive(Debug, Clone)]
 struct CrossingEnd {
@@ -627,9 +630,9 @@ impl SumoWorld {
             let (pos, heading) = sumo_to_scene(p.x, p.y, p.angle_deg, car_len);
             let route = &map.routes[info.route];
             let s = route.path.project(pos).s;
-            // The mirror's window: a car leaves once its rear passes the window's end (for good:
-            // SUMO keeps it until the end of its edge, but it is not read any more).
-            if s - car_len / 2.0 > route.window_exit_s {
+            // The mirror's window: a car leaves once past `Map::car_exit_s` (for good: SUMO
+            // keeps it until the end of its edge, but it is not read any more).
+            if s > map.car_exit_s(info.route, self.params.ego_step()) {
                 self.gone.insert(vid.clone());
                 continue;
             }
@@ -874,6 +877,26 @@ impl SumoWorld {
     /// the road walks at most at the speed that brings it to its kerb and holds it there while
     /// [`crate::behavior::kerb_hold_speed`] says it waits, exactly the mirror's pedestrian;
     /// its walking speed comes back when the rule lets it go.
+    /// A person held at its kerb last step whom SUMO has moved a few centimetres past the
+    /// kerb point (its walking area's shape and stripes; the mirror's pedestrian stands
+    /// exactly on it) stays held, at speed 0, while the rule still holds its crossing: the
+    /// mirror's pedestrian never steps onto the road while a vehicle holds it (SUMO e seed
+    /// 20261250, episode 483: released 0.1 m past its kerb, it walked into the ego standing
+    /// on the crossing).
+    fn still_held(
+        &self,
+        pid: &str,
+        p: &crate::scene::Pedestrian,
+        idx: &crate::behavior::SceneIndex,
+    ) -> Option<f64> {
+        let on = p.on?;
+        let kerb = crate::behavior::kerb_s(&self.map, on.crossing, on.dir);
+        let held = self.held_persons.contains_key(pid)
+            && (on.s - kerb) * on.dir <= SUMO_KERB_JITTER
+            && crate::behavior::kerb_wait(&self.map, &self.params, idx, on.crossing);
+        held.then_some(0.0)
+    }
+
     fn hold_pedestrians_at_kerb(&mut self) -> Result<()> {
         let map = self.map.clone();
         let idx = crate::behavior::SceneIndex::new(&map, &self.scene);
@@ -889,6 +912,7 @@ impl SumoWorld {
             };
             let Some(v) =
                 crate::behavior::kerb_hold_speed(&map, &self.params, &self.scene, &idx, k)
+                    .or_else(|| self.still_held(pid, p, &idx))
             else {
                 continue;
             };
