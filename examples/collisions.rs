@@ -184,6 +184,76 @@ fn main() -> safeturn::Result<()> {
                 }))
                 .collect();
             if show_pairs {
+                let seen = augmented.as_ref().unwrap_or(v.belief);
+                let seen = seen.grounding().unwrap_or(seen);
+                {
+                    let idx = safeturn::behavior::SceneIndex::new(&map, seen.most_likely());
+                    let holds = seen.kerb_holds(&map, &idx);
+                    let mut rows: Vec<String> = Vec::new();
+                    seen.qmdp_pairs(
+                        qmdp,
+                        Some(&holds),
+                        |c, p| {
+                            let (w, _) = table.ps_pair_belief(&map, seen, &idx, c, p);
+                            if w.iter().any(|&x| x < 0.99) || std::env::var("ALLPAIRS").is_ok() {
+                                rows.push(format!(
+                                    "      belief pair car {:?} ped {:?}: {w:.3?}",
+                                    c.map(|c| c.id),
+                                    p.map(|p| p.id)
+                                ));
+                            }
+                            [0.0; 1]
+                        },
+                        |_| {},
+                    );
+                    rows.push(format!(
+                        "      view ego s {:.2} v {:.2}",
+                        seen.most_likely().ego.s,
+                        seen.most_likely().ego.speed
+                    ));
+                    for t in seen.car_tracks() {
+                        rows.push(format!(
+                            "      view car track {} presence {:.2} hyps {} {:?}",
+                            t.id,
+                            t.presence,
+                            t.hyps.iter().flatten().count(),
+                            t.hyps
+                                .iter()
+                                .flatten()
+                                .take(1)
+                                .map(|c| (
+                                    c.pos.x,
+                                    c.pos.y,
+                                    c.route.map(|(r, s)| (map.routes[r].id.clone(), s)),
+                                    c.speed
+                                ))
+                                .collect::<Vec<_>>()
+                        ));
+                    }
+                    log.extend(rows);
+                }
+                for c in &seen.most_likely().cars {
+                    let at: Vec<String> = seen
+                        .shield_cars(&map, &params, c)
+                        .iter()
+                        .map(|x| format!("{:.2?}", x.route.map(|(_, s)| s)))
+                        .collect();
+                    log.push(format!(
+                        "      car {} at ({:.2}, {:.2}) heading {:.3} matches {:?} seen {:?} v {:.2} -> shield at {}",
+                        c.id,
+                        c.pos.x,
+                        c.pos.y,
+                        c.heading,
+                        {
+                            let mut h = Vec::new();
+                            map.match_car_routes(c.pos, c.heading, &mut h);
+                            h.iter().map(|m| (map.routes[m.route].id.clone(), (m.s * 100.0).round() / 100.0)).collect::<Vec<_>>()
+                        },
+                        c.route.map(|(r, s)| (map.routes[r].id.clone(), (s * 100.0).round() / 100.0)),
+                        c.speed,
+                        at.join(", ")
+                    ));
+                }
                 for p in &v.observation.scene.pedestrians {
                     let truth = v.truth.pedestrians.iter().find(|t| t.id == p.id);
                     log.push(format!(

@@ -969,7 +969,7 @@ fn transitions_sum_to_the_actions_values() {
 #[test]
 fn a_car_standing_within_the_noise_past_its_wait_point_is_taken_to_wait_there() {
     // Scenario e's gridlock: the ego stands in the junction, an eastbound car waits for it at
-    // its wait point (44.4 m). Observed 0.5 m further on (the sensor's σ), interpolation
+    // its wait point (44.4 m). Observed 0.2 m further on (within the sensor's σ), interpolation
     // between the wait node and the next (where a car no longer waits and drives into the
     // ego) would weigh the noise as a collision; the shield takes it at its wait point.
     use safeturn::belief::{Belief, Qmdp, STANDING_SPEED};
@@ -994,7 +994,7 @@ fn a_car_standing_within_the_noise_past_its_wait_point_is_taken_to_wait_there() 
         obstacles: vec![],
     };
     let at_wait = scene(50.38, car(44.4, 0.0));
-    let seen = scene(50.38, car(44.9, 0.3));
+    let seen = scene(50.38, car(44.6, 0.3));
     let exact = t.ps_scene(&map, &at_wait);
     assert!(exact[3] > 0.99, "waiting car: {exact:?}");
     let raw = t.ps_scene(&map, &seen);
@@ -1008,26 +1008,48 @@ fn a_car_standing_within_the_noise_past_its_wait_point_is_taken_to_wait_there() 
     // Not when it moves, nor without noise, nor beyond the noise, nor where it does not wait
     // for the ego (the ego before the junction: the priority car goes).
     let moving = scene(50.38, car(44.9, STANDING_SPEED + 0.5));
-    let b = noisy(moving.clone());
-    assert_eq!(
-        b.shield_car(&map, &t.meta.params, &moving.cars[0]),
-        moving.cars[0]
-    );
+    let at = |s: &Scene| noisy(s.clone()).shield_cars(&map, &t.meta.params, &s.cars[0]);
+    assert_eq!(at(&moving), moving.cars);
     let perfect = Belief::new(seen.clone());
     assert_eq!(
-        perfect.shield_car(&map, &t.meta.params, &seen.cars[0]),
-        seen.cars[0]
+        perfect.shield_cars(&map, &t.meta.params, &seen.cars[0]),
+        seen.cars
     );
-    let far = scene(50.38, car(45.6, 0.0));
+    let snapped = at(&seen);
+    assert_eq!(snapped.len(), 1);
     assert_eq!(
-        noisy(far.clone()).shield_car(&map, &t.meta.params, &far.cars[0]),
-        far.cars[0]
+        (snapped[0].route, snapped[0].speed),
+        (Some((we, 44.4)), 0.0)
     );
-    let free = scene(41.0, car(44.9, 0.0));
-    assert_eq!(
-        noisy(free.clone()).shield_car(&map, &t.meta.params, &free.cars[0]),
-        free.cars[0]
+    // Within the noise of the next stop point too (45.7 m, where it waits while an ES car is in
+    // their conflict zone, and from where it goes once that car has left, whatever the ego
+    // does): evaluated at both, the worse counts (particle filter, e seed 20261232, episode
+    // 7725: a WE car standing at 45.7 m, released, was seen within the noise of 44.4 m and
+    // the ego went in front of it).
+    let released = scene(43.1, car(45.36, 0.0));
+    let both: Vec<f64> = at(&released).iter().map(|c| c.route.unwrap().1).collect();
+    assert_eq!(both.len(), 2, "{both:?}");
+    assert!(
+        (both[0] - 44.4).abs() < 1e-9 && (both[1] - 45.7).abs() < 1e-9,
+        "{both:?}"
     );
-    let snapped = noisy(seen.clone()).shield_car(&map, &t.meta.params, &seen.cars[0]);
-    assert_eq!(snapped.route, Some((we, 44.4)));
+    let mut go = released.clone();
+    go.ego = ego(&map, 43.1, 2.8);
+    let worst = t.ps_belief(&map, &noisy(go.clone()), Qmdp::Presence);
+    let at_457 = {
+        let mut s = go.clone();
+        s.cars[0] = car(45.7, 0.0);
+        t.ps_scene(&map, &s)
+    };
+    assert!(
+        (worst[3] - at_457[3]).abs() < 1e-9,
+        "{worst:?} / {at_457:?}"
+    );
+    assert!(
+        worst[3] < 0.6,
+        "going in front of the released car: {worst:?}"
+    );
+    // A standing car with no stop point within the noise (a queued one): as observed.
+    let queued = scene(50.38, car(35.0, 0.0));
+    assert_eq!(at(&queued), queued.cars);
 }

@@ -85,6 +85,7 @@ pub struct Belief {
     ego_holds: Vec<f64>,
     /// Per crossing, how long (s) cars standing on it have held them (empty: unknown).
     car_holds: Vec<f64>,
+
     /// The shield's view beside a belief that an updater formed ([`Belief::grounding`]).
     grounding: Option<Box<Belief>>,
 }
@@ -301,31 +302,28 @@ impl Belief {
         }
     }
 
-    /// A car as the shield evaluates it. One that stands (observed at most
-    /// [`STANDING_SPEED`]) within the sensor's noise margin past a stop point of its route at
-    /// which the shared rules hold it for the ego (`behavior::car_stop_for_ego`) is that car
-    /// waiting at the point: both worlds' cars wait for the ego exactly there, and just past
-    /// it a car no longer waits, so the table's next node (a car driving into an ego that stands
-    /// in the junction) would weigh an observation's noise as a collision (docs/checker.md,
-    /// "Version 12"). Otherwise the car as observed.
-    pub fn shield_car(&self, map: &Map, params: &crate::params::Params, car: &Car) -> Car {
+    /// Where the shield evaluates a car (it takes the worst of them). A car observed standing
+    /// (at most [`STANDING_SPEED`]) stands at a stop point of its route: both worlds' cars stand
+    /// nowhere else, a queued car aside. With stop points within the sensor's noise margin
+    /// (2 σ) it is evaluated standing at each of them, not at the noisy position: a car just
+    /// past the ego's wait point no longer waits for the ego and one at it does, so
+    /// interpolating the observation between the two nodes weighs the noise either as a
+    /// collision (and the ego waits for the car that waits for it) or as a car that waits
+    /// (and the ego goes in front of one that will not; docs/checker.md, "Version 12").
+    /// Otherwise, without noise, or moving: as observed.
+    pub fn shield_cars(&self, map: &Map, params: &crate::params::Params, car: &Car) -> Vec<Car> {
+        let as_seen = vec![*car];
         let Some((r, s)) = car.route else {
-            return *car;
+            return as_seen;
         };
         let band = self.noise_margin(map, car.pos);
         if band == 0.0 || car.speed > STANDING_SPEED {
-            return *car;
+            return as_seen;
         }
-        let ego_s = self.scene.ego.s;
-        let wait = crate::checker::grid::car_stop_points(map, r, params.car.stop_margin)
+        let near: Vec<Car> = crate::checker::grid::car_stop_points(map, r, params.car.stop_margin)
             .into_iter()
-            .filter(|&p| s > p && s <= p + band)
-            .find(|&p| {
-                crate::behavior::car_stop_for_ego(map, params, r, p, 0.0, ego_s)
-                    .is_some_and(|d| d <= params.car.stop_margin + 1e-6)
-            });
-        match wait {
-            Some(p) => {
+            .filter(|&p| (p - s).abs() <= band)
+            .map(|p| {
                 let (pos, heading) = map.routes[r].pose(p);
                 Car {
                     pos,
@@ -334,9 +332,9 @@ impl Belief {
                     route: Some((r, p)),
                     ..*car
                 }
-            }
-            None => *car,
-        }
+            })
+            .collect();
+        if near.is_empty() { as_seen } else { near }
     }
 
     /// [`PED_MARGIN_SIGMAS`] σ of the sensor's position noise at `pos`'s range from the ego's

@@ -333,7 +333,8 @@ impl PsTable {
 
     /// P_S of one pair of a belief as the shield evaluates it, at its worst over where the
     /// pedestrian may be and at its nominal position: both as
-    /// [`crate::belief::Belief::shield_pedestrian`] puts them.
+    /// [`crate::belief::Belief::shield_pedestrian`] puts them, and at its worst over where
+    /// [`crate::belief::Belief::shield_cars`] puts a standing car.
     pub fn ps_pair_belief(
         &self,
         map: &Map,
@@ -342,9 +343,32 @@ impl PsTable {
         car: Option<&Car>,
         ped: Option<&Pedestrian>,
     ) -> ([f64; 4], [f64; 4]) {
+        match car.map(|c| belief.shield_cars(map, &self.meta.params, c)) {
+            Some(at) if at.len() != 1 || at[0] != *car.unwrap() => {
+                let mut out = ([1.0f64; 4], [1.0f64; 4]);
+                for c in &at {
+                    let (w, n) = self.ps_pair_belief_at(map, belief, idx, Some(c), ped);
+                    for a in 0..4 {
+                        out.0[a] = out.0[a].min(w[a]);
+                        out.1[a] = out.1[a].min(n[a]);
+                    }
+                }
+                out
+            }
+            _ => self.ps_pair_belief_at(map, belief, idx, car, ped),
+        }
+    }
+
+    /// [`PsTable::ps_pair_belief`] with the car where it is given.
+    fn ps_pair_belief_at(
+        &self,
+        map: &Map,
+        belief: &crate::belief::Belief,
+        idx: &crate::behavior::SceneIndex,
+        car: Option<&Car>,
+        ped: Option<&Pedestrian>,
+    ) -> ([f64; 4], [f64; 4]) {
         let scene = belief.most_likely();
-        let car = car.map(|c| belief.shield_car(map, &self.meta.params, c));
-        let car = car.as_ref();
         match ped {
             Some(p) => {
                 let (p, spans) = belief.shield_pedestrian(map, &self.meta.params, idx, p);
