@@ -365,6 +365,22 @@ fn waits_for_blocker(
     (d >= 0.0 && v * v / (2.0 * d_max) <= d).then_some(d)
 }
 
+/// Where a car of route `r` comes to rest when it waits (centre positions): before its stop
+/// line, before each conflict zone and before each crossing, `margin` short of the point.
+pub fn car_stop_points(map: &Map, r: crate::map::RouteId, margin: f64) -> Vec<f64> {
+    let route = &map.routes[r];
+    let half = map.vtypes.car.length / 2.0;
+    let mut pts = vec![route.stop_line_s - half - margin];
+    pts.extend(route.foes.iter().map(|c| c.start - margin));
+    pts.extend(
+        route
+            .crossings
+            .iter()
+            .map(|c| c.s - c.half_extent - half - margin),
+    );
+    pts
+}
+
 /// How far ahead a car of `car` length on `route` (centre `s`, speed `v`) stops for the ego at
 /// arc length `ego_s` under the shared junction rules, or `None` when it does not: the ego
 /// stands on the junction and the car waits for it ([`driver_accel`]'s blocker rule), or the

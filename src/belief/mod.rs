@@ -320,7 +320,7 @@ impl Belief {
         if band == 0.0 || car.speed > STANDING_SPEED {
             return as_seen;
         }
-        let near: Vec<Car> = crate::checker::grid::car_stop_points(map, r, params.car.stop_margin)
+        let near: Vec<Car> = crate::behavior::car_stop_points(map, r, params.car.stop_margin)
             .into_iter()
             .filter(|&p| (p - s).abs() <= band)
             .map(|p| {

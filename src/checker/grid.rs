@@ -271,21 +271,7 @@ pub struct Grid {
     pub n_ped: usize,
 }
 
-/// Where a car of route `r` comes to rest when it waits (centre positions): before its stop
-/// line, before each conflict zone and before each crossing, `margin` short of the point.
-pub fn car_stop_points(map: &Map, r: crate::map::RouteId, margin: f64) -> Vec<f64> {
-    let route = &map.routes[r];
-    let half = map.vtypes.car.length / 2.0;
-    let mut pts = vec![route.stop_line_s - half - margin];
-    pts.extend(route.foes.iter().map(|c| c.start - margin));
-    pts.extend(
-        route
-            .crossings
-            .iter()
-            .map(|c| c.s - c.half_extent - half - margin),
-    );
-    pts
-}
+pub use crate::behavior::car_stop_points;
 
 /// A decoded grid state.
 #[derive(Debug, Clone, Copy, PartialEq)]
