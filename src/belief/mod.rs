@@ -85,7 +85,6 @@ pub struct Belief {
     ego_holds: Vec<f64>,
     /// Per crossing, how long (s) cars standing on it have held them (empty: unknown).
     car_holds: Vec<f64>,
-
     /// The shield's view beside a belief that an updater formed ([`Belief::grounding`]).
     grounding: Option<Box<Belief>>,
 }
@@ -667,7 +666,7 @@ impl Belief {
     }
 }
 
-/// The fastest a car may be observed and still count as standing for [`Belief::shield_car`]
+/// The fastest a car may be observed and still count as standing for [`Belief::shield_cars`]
 /// (m/s): one σ of the evaluation sensor's speed noise (a standing car is observed at most
 /// this fast in 84 % of the steps).
 pub const STANDING_SPEED: f64 = 0.5;

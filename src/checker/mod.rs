@@ -343,20 +343,18 @@ impl PsTable {
         car: Option<&Car>,
         ped: Option<&Pedestrian>,
     ) -> ([f64; 4], [f64; 4]) {
-        match car.map(|c| belief.shield_cars(map, &self.meta.params, c)) {
-            Some(at) if at.len() != 1 || at[0] != *car.unwrap() => {
-                let mut out = ([1.0f64; 4], [1.0f64; 4]);
-                for c in &at {
-                    let (w, n) = self.ps_pair_belief_at(map, belief, idx, Some(c), ped);
-                    for a in 0..4 {
-                        out.0[a] = out.0[a].min(w[a]);
-                        out.1[a] = out.1[a].min(n[a]);
-                    }
-                }
-                out
+        let Some(car) = car else {
+            return self.ps_pair_belief_at(map, belief, idx, None, ped);
+        };
+        let mut out = ([1.0f64; 4], [1.0f64; 4]);
+        for c in &belief.shield_cars(map, &self.meta.params, car) {
+            let (w, n) = self.ps_pair_belief_at(map, belief, idx, Some(c), ped);
+            for a in 0..4 {
+                out.0[a] = out.0[a].min(w[a]);
+                out.1[a] = out.1[a].min(n[a]);
             }
-            _ => self.ps_pair_belief_at(map, belief, idx, car, ped),
         }
+        out
     }
 
     /// [`PsTable::ps_pair_belief`] with the car where it is given.

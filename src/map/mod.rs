@@ -96,6 +96,9 @@ pub struct Route {
     pub window_exit_s: f64,
     /// Crossings the route passes over, in order along the route.
     pub crossings: Vec<RouteCrossing>,
+    /// For a car route ending on the ego's exit lane, the arc length of the ego's goal point
+    /// (its centre at its window exit) on this route; `None` otherwise.
+    pub ego_goal_s: Option<f64>,
 }
 
 impl Route {
@@ -662,6 +665,7 @@ impl Map {
                 window_entry_s,
                 window_exit_s,
                 crossings: rc,
+                ego_goal_s: None,
             });
         }
         let dims = vtypes.car.max_with(vtypes.ego);
@@ -684,6 +688,15 @@ impl Map {
             .position(|r| r.id == "ego")
             .ok_or_else(|| rou_err("missing <route id=\"ego\">".into()))?;
         let car_routes: Vec<RouteId> = (0..routes.len()).filter(|&r| r != ego_route).collect();
+        let goal = routes[ego_route]
+            .path
+            .point_at(routes[ego_route].window_exit_s);
+        let ego_exit = routes[ego_route].lanes.last().copied();
+        for &r in &car_routes {
+            if routes[r].lanes.last().copied() == ego_exit {
+                routes[r].ego_goal_s = Some(routes[r].path.project(goal).s);
+            }
+        }
         if car_routes.is_empty() {
             return Err(rou_err("no routes for the other cars".into()));
         }
@@ -866,7 +879,7 @@ impl Map {
     /// Whether route `r` ends on the ego's exit lane: a car on it can be ahead of the ego
     /// when the ego reaches its goal.
     pub fn shares_ego_exit(&self, r: RouteId) -> bool {
-        r != self.ego_route && self.routes[r].lanes.last() == self.ego().lanes.last()
+        self.routes[r].ego_goal_s.is_some()
     }
 
     /// Where a car of route `r` leaves the worlds (its centre's arc length): once its rear is
@@ -878,12 +891,10 @@ impl Map {
         let route = &self.routes[r];
         let half = self.vtypes.car.length / 2.0;
         let past_window = route.window_exit_s + half;
-        if !self.shares_ego_exit(r) {
-            return past_window;
+        match route.ego_goal_s {
+            Some(goal) => past_window.max(goal + self.vtypes.ego.length / 2.0 + ego_step + half),
+            None => past_window,
         }
-        let ego = self.ego();
-        let goal = route.path.project(ego.path.point_at(ego.window_exit_s)).s;
-        past_window.max(goal + self.vtypes.ego.length / 2.0 + ego_step + half)
     }
 
     pub fn in_window(&self, p: Vec2) -> bool {

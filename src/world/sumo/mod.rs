@@ -872,11 +872,6 @@ impl SumoWorld {
 }
 
 impl SumoWorld {
-    /// The paper's crossing decision on SUMO's persons, which have none (a zebra pedestrian
-    /// walks whatever approaches, sumo-behaviour-notes §5): a person who has not stepped onto
-    /// the road walks at most at the speed that brings it to its kerb and holds it there while
-    /// [`crate::behavior::kerb_hold_speed`] says it waits, exactly the mirror's pedestrian;
-    /// its walking speed comes back when the rule lets it go.
     /// A person held at its kerb last step whom SUMO has moved a few centimetres past the
     /// kerb point (its walking area's shape and stripes; the mirror's pedestrian stands
     /// exactly on it) stays held, at speed 0, while the rule still holds its crossing: the
@@ -897,6 +892,11 @@ impl SumoWorld {
         held.then_some(0.0)
     }
 
+    /// The paper's crossing decision on SUMO's persons, which have none (a zebra pedestrian
+    /// walks whatever approaches, sumo-behaviour-notes §5): a person who has not stepped onto
+    /// the road walks at most at the speed that brings it to its kerb and holds it there while
+    /// [`crate::behavior::kerb_hold_speed`] says it waits, exactly the mirror's pedestrian;
+    /// its walking speed comes back when the rule lets it go.
     fn hold_pedestrians_at_kerb(&mut self) -> Result<()> {
         let map = self.map.clone();
         let idx = crate::behavior::SceneIndex::new(&map, &self.scene);
