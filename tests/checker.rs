@@ -743,6 +743,139 @@ fn a_pedestrian_cannot_have_stepped_out_while_its_crossing_was_held() {
 }
 
 #[test]
+fn a_pedestrian_seen_farther_into_the_held_stretch_than_the_noise_reaches_stands_as_seen() {
+    // The hold rules out walkers within a stretch past the kerb point; a detection there is
+    // taken for the noise of one at the stretch's ends, but only within two margins of them.
+    // Farther in, no walker the model allows explains it: SUMO's walkers stop where the
+    // model's walk on, and the shield must not move it away.
+    use safeturn::belief::{BeliefUpdater, PAST_KERB_MIN_SPEED, PreviousObservation};
+    use safeturn::scenario::SensorSpec;
+    use safeturn::sensor::Observation;
+    let map = Map::load_default().unwrap();
+    let params = Params::default();
+    let k = map.crossings.iter().position(|c| c.id == "C_c1").unwrap();
+    let kerb = safeturn::behavior::kerb_s(&map, k, 1.0);
+    let scene_with = |s: f64| Scene {
+        step: 0,
+        ego: ego(&map, map.ego().stop_line_s - 2.0, 0.0),
+        cars: vec![],
+        pedestrians: vec![ped_on(&map, 3, k, s, 0.0)],
+        obstacles: vec![],
+    };
+    let hold = 10.0;
+    let gap_end = kerb + PAST_KERB_MIN_SPEED * hold;
+    let mut holds = vec![0.0; map.crossings.len()];
+    holds[k] = hold;
+    let view = |s: f64| {
+        let scene = scene_with(s);
+        let mut u = PreviousObservation::new(&SensorSpec::EVALUATION);
+        u.update(
+            &map,
+            &Observation {
+                scene: scene.clone(),
+            },
+        );
+        let idx = safeturn::behavior::SceneIndex::new(&map, &scene);
+        let b = u.belief().clone().with_ego_holds(holds.clone());
+        let p = scene.pedestrians[0];
+        let m = b.ped_margin(&map, &p);
+        let (shown, spans) = b.shield_pedestrian(&map, &params, &idx, &p);
+        (m, shown.on.unwrap().s, spans)
+    };
+    let m = view(kerb + 1.0).0;
+    let deep = kerb + 2.0 * m + 0.2;
+    assert!(
+        deep + 2.0 * m < gap_end,
+        "the test wants {deep} deep inside the stretch"
+    );
+    let (m, shown, spans) = view(deep);
+    assert_eq!(spans.len(), 1, "{spans:?}");
+    assert!((spans[0].0 - (deep - m)).abs() < 1e-6 && (spans[0].1 - (deep + m)).abs() < 1e-6);
+    assert!(
+        (shown - deep).abs() < 1e-9,
+        "shown where seen, not at {shown}"
+    );
+    // Within two margins of the kerb point the detection is still one waiting there.
+    let near = kerb + 1.5 * m;
+    let (_, shown, spans) = view(near);
+    assert!((shown - kerb).abs() < 1e-9, "{shown}");
+    assert!(
+        spans
+            .iter()
+            .all(|&(lo, hi)| lo <= kerb + 1e-9 && hi <= kerb + 1e-9),
+        "{spans:?}"
+    );
+}
+
+#[test]
+fn a_pedestrian_stepping_sideways_on_the_road_is_evaluated_walking_either_way() {
+    // SUMO's walkers change stripes on the road: heading across the crossing, which says
+    // nothing of the way they walk along it. The shield takes the worse of both ways, and
+    // the pair's P_S is the min of the two.
+    use safeturn::belief::{BeliefUpdater, PreviousObservation};
+    use safeturn::scenario::SensorSpec;
+    use safeturn::sensor::Observation;
+    let map = Map::load_default().unwrap();
+    let t = paper_table();
+    let k = map.crossings.iter().position(|c| c.id == "C_c1").unwrap();
+    let c = &map.crossings[k];
+    let mid = c.road_start + 1.5;
+    let along = ped_on(&map, 4, k, mid, 0.0);
+    let sideways = Pedestrian {
+        heading: along.heading - std::f64::consts::FRAC_PI_2,
+        ..along
+    };
+    let scene = Scene {
+        step: 0,
+        ego: ego(&map, map.ego().stop_line_s - 8.0, 4.0),
+        cars: vec![],
+        pedestrians: vec![sideways],
+        obstacles: vec![],
+    };
+    let mut u = PreviousObservation::new(&SensorSpec::EVALUATION);
+    u.update(
+        &map,
+        &Observation {
+            scene: scene.clone(),
+        },
+    );
+    let b = u.belief().clone();
+    let dirs: Vec<f64> = b
+        .shield_directions(&map, &sideways)
+        .iter()
+        .map(|p| p.on.unwrap().dir)
+        .collect();
+    assert_eq!(dirs, vec![1.0, -1.0]);
+    assert_eq!(b.shield_directions(&map, &along).len(), 1);
+    let idx = safeturn::behavior::SceneIndex::new(&map, &scene);
+    let (both, _) = t.ps_pair_belief(&map, &b, &idx, None, Some(&sideways));
+    let each: Vec<[f64; 4]> = [1.0, -1.0]
+        .iter()
+        .map(|&d| {
+            let one = Pedestrian {
+                on: Some(OnCrossing {
+                    dir: d,
+                    ..along.on.unwrap()
+                }),
+                ..along
+            };
+            t.ps_pair_belief(&map, &b, &idx, None, Some(&one)).0
+        })
+        .collect();
+    assert!(
+        (0..4).any(|a| (each[0][a] - each[1][a]).abs() > 0.05),
+        "the two ways must differ for the test to mean anything: {each:?}"
+    );
+    for a in 0..4 {
+        assert_eq!(
+            both[a],
+            each[0][a].min(each[1][a]),
+            "{a}: {both:?} {each:?}"
+        );
+    }
+}
+
+#[test]
 fn a_kerb_pedestrian_held_by_a_car_on_its_crossing_does_not_hold_the_ego() {
     // The deadlock of scenario e: the ego stands in the junction just short of the west
     // crossing's walking area; an eastbound car that waits for it stands on that crossing and

@@ -240,11 +240,47 @@ fn a_pedestrian_walking_off_a_crossing_sideways_is_leaving_it() {
     let (kerb, _) = c.path.to_world(c.road_start + 0.22, -2.04);
     let seen = m.match_crossing_within(kerb, south, 1.0).unwrap();
     assert_eq!((seen.crossing, seen.dir), (c1, -1.0));
-    // Farther on the road than the noise reaches, a sideways step does not make it leave.
+    // Farther on the road than the noise reaches, a sideways step does not make it leave,
+    // and its heading leaves the direction open.
     let (on_road, _) = c.path.to_world(c.road_start + 1.5, -1.82);
+    let stepping = m.match_crossing_within(on_road, south, 1.0).unwrap();
+    assert_eq!(stepping.dir, 1.0);
+    assert!(stepping.sideways);
+    assert!(!leaving.sideways && !coming.sideways && !seen.sideways);
+    // Coming sideways to the far kerb (along its sidewalk), it is about to cross against the
+    // path, not leaving: the sign of cos 90° would have it walk off.
+    let coming_far = m.match_crossing_within(far, -south, 1.0).unwrap();
+    assert_eq!((coming_far.crossing, coming_far.dir), (c1, -1.0));
+}
+
+#[test]
+fn a_pedestrian_on_a_crossings_road_part_belongs_to_it_whatever_its_heading() {
+    // SUMO e, seed 20261272, episode 8482: walkers at C_c1's east end stepping south (to the
+    // crossing's edge, in front of the ego at its line) were matched to C_c0, whose axis their
+    // heading follows, at its end and walking off, and the shield let the ego start into them.
+    let m = map();
+    let c1 = m.crossings.iter().position(|c| c.id == "C_c1").unwrap();
+    let south = -std::f64::consts::FRAC_PI_2;
+    for (pos, slack) in [
+        (v2(2.66, -6.57), 0.0),
+        (v2(2.66, -6.57), 1.2),
+        (v2(3.05, -7.13), 1.2),
+    ] {
+        let seen = m.match_crossing_within(pos, south, slack).unwrap();
+        assert_eq!(seen.crossing, c1, "{pos:?} within {slack}");
+    }
+    // At the corner, beyond both road parts, the heading still tells the crossings apart.
+    let c0 = m.crossings.iter().position(|c| c.id == "C_c0").unwrap();
+    let corner = v2(4.3, -4.6);
     assert_eq!(
-        m.match_crossing_within(on_road, south, 1.0).unwrap().dir,
-        1.0
+        m.match_crossing_within(corner, south, 0.3)
+            .unwrap()
+            .crossing,
+        c0
+    );
+    assert_eq!(
+        m.match_crossing_within(corner, 0.0, 0.3).unwrap().crossing,
+        c1
     );
 }
 

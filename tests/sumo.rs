@@ -835,6 +835,7 @@ fn traced_sumo_collisions_stay_fixed() {
         ("e", "safe-rl", 20_261_250, 483),  // a held person moved past its kerb by SUMO
         ("a", "safe-rl", 20_261_250, 435),  // a car ahead on the exit lane, no longer read
         ("a", "safe-rl", 20_261_250, 4524), // the same
+        ("e", "safe-rl", 20_261_272, 8482), // walkers stepping sideways matched to C_c0
     ];
     for (sc, policy, seed, episode) in traced {
         let out = Command::new(bin())

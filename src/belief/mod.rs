@@ -430,6 +430,26 @@ impl Belief {
             .fold(self.walkers_from(kerb, k), |m, (_, x)| m.min(x))
     }
 
+    /// The walking directions the shield evaluates pedestrian `p` in (it takes the worst): the
+    /// one it was matched with, and the other one too when its heading leaves it open (a
+    /// pedestrian stepping sideways on the road: [`crate::map::CrossingMatch::sideways`]).
+    pub fn shield_directions(&self, map: &Map, p: &Pedestrian) -> Vec<Pedestrian> {
+        let Some(on) = p.on else {
+            return vec![*p];
+        };
+        let open = map
+            .match_crossing_within(p.pos, p.heading, self.noise_margin(map, p.pos))
+            .is_some_and(|m| m.crossing == on.crossing && m.sideways);
+        if !open {
+            return vec![*p];
+        }
+        let other = Pedestrian {
+            on: Some(crate::scene::OnCrossing { dir: -on.dir, ..on }),
+            ..*p
+        };
+        vec![*p, other]
+    }
+
     /// Pedestrian `p` as the shield evaluates it: its nominal position, and the arcs of its
     /// crossing (lo, hi, in path arc length) where it may truly be, over which the shield
     /// takes the worst P_S. Those are its noise interval ([`Belief::ped_margin`]) less what
@@ -448,7 +468,9 @@ impl Belief {
     ///   once.
     ///
     /// Where the noise interval lies wholly in a ruled-out stretch, the stretch's ends within
-    /// two margins (4 σ) of the observation stand in (the nearer one when neither is).
+    /// two margins (4 σ) of the observation stand in; when neither is, the noise does not
+    /// explain the observation and it stands as seen (SUMO's walkers stop where the model's
+    /// walk on: before the ego's front corner, changing stripes at the crossing's end).
     /// Without noise (a perfect sensor, or a belief that carries its uncertainty in its
     /// hypotheses) only the held pedestrian's shift applies.
     pub fn shield_pedestrian(
@@ -507,19 +529,21 @@ impl Belief {
                     spans.push((lo.max(gap.1), hi));
                 }
             }
+            let mut explained = true;
             if spans.is_empty() {
-                let nearer = if at - gap.0 <= gap.1 - at {
-                    gap.0
-                } else {
-                    gap.1
-                };
                 for x in [gap.0, gap.1] {
-                    if x == nearer || (x - at).abs() <= 2.0 * margin {
+                    if (x - at).abs() <= 2.0 * margin {
                         spans.push((x, x));
                     }
                 }
+                if spans.is_empty() {
+                    // Farther from both ends than the noise reaches: no noise of a walker the
+                    // model allows, but a walker that stopped where the model's walk on.
+                    spans.push((lo, hi));
+                    explained = false;
+                }
             }
-            if at < gap.1 {
+            if at < gap.1 && explained {
                 nominal = gap.0;
             }
         }

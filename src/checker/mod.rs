@@ -367,25 +367,29 @@ impl PsTable {
         ped: Option<&Pedestrian>,
     ) -> ([f64; 4], [f64; 4]) {
         let scene = belief.most_likely();
-        match ped {
-            Some(p) => {
-                let (p, spans) = belief.shield_pedestrian(map, &self.meta.params, idx, p);
-                let nominal = self.ps_pair_within(map, scene, car, Some(&p), &[]);
-                let at = p.on.map(|on| on.s);
-                if spans
-                    .iter()
-                    .all(|&(lo, hi)| Some(lo) == at && Some(hi) == at)
-                {
-                    return (nominal, nominal);
-                }
-                let worst = self.ps_pair_within(map, scene, car, Some(&p), &spans);
-                (worst, nominal)
-            }
-            None => {
-                let ps = self.ps_pair_within(map, scene, car, None, &[]);
-                (ps, ps)
+        let Some(p) = ped else {
+            let ps = self.ps_pair_within(map, scene, car, None, &[]);
+            return (ps, ps);
+        };
+        let mut out = ([1.0f64; 4], [1.0f64; 4]);
+        for p in belief.shield_directions(map, p) {
+            let (p, spans) = belief.shield_pedestrian(map, &self.meta.params, idx, &p);
+            let nominal = self.ps_pair_within(map, scene, car, Some(&p), &[]);
+            let at = p.on.map(|on| on.s);
+            let worst = if spans
+                .iter()
+                .all(|&(lo, hi)| Some(lo) == at && Some(hi) == at)
+            {
+                nominal
+            } else {
+                self.ps_pair_within(map, scene, car, Some(&p), &spans)
+            };
+            for a in 0..4 {
+                out.0[a] = out.0[a].min(worst[a]);
+                out.1[a] = out.1[a].min(nominal[a]);
             }
         }
+        out
     }
 }
 

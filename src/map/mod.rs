@@ -227,6 +227,10 @@ pub struct CrossingMatch {
     pub t: f64,
     /// +1 when walking along the crossing path, -1 against it.
     pub dir: f64,
+    /// Whether the heading leaves `dir` open: the pedestrian steps sideways on the road part
+    /// (SUMO's, changing stripes), farther from its ends than the noise reaches; `dir` then
+    /// follows the sign of a vanishing cosine.
+    pub sideways: bool,
 }
 
 /// The sidewalk edges buildings are placed against, in the ego's approach frame: `dir` is the
@@ -960,12 +964,15 @@ impl Map {
         }
     }
 
-    /// The crossing a pedestrian pose belongs to, if any: of those within reach, the ones
-    /// the pedestrian walks along (its heading within 45° of the path, either way) first,
+    /// The crossing a pedestrian pose belongs to, if any: of those within reach, the one whose
+    /// road part holds the position first (a pedestrian stepping sideways on C_c1 is on C_c1,
+    /// not on C_c0 whose axis its heading follows: SUMO e, seed 20261272, episode 8482), then
+    /// the ones the pedestrian walks along (its heading within 45° of the path, either way),
     /// then the nearest centre line. Where two crossings meet at a corner, a position alone
     /// does not tell them apart. A pedestrian off the road part (within `slack`) that walks
     /// sideways away from the centre line (SUMO's, on its way over the walking area to its
-    /// sidewalk) is leaving: its direction points away from the road.
+    /// sidewalk) is leaving: its direction points away from the road; one walking sideways
+    /// towards it (along its sidewalk to the kerb) is coming: its direction points onto it.
     pub fn match_crossing(&self, pos: Vec2, heading: f64) -> Option<CrossingMatch> {
         self.match_crossing_within(pos, heading, 0.0)
     }
@@ -978,7 +985,7 @@ impl Map {
         heading: f64,
         slack: f64,
     ) -> Option<CrossingMatch> {
-        let mut best: Option<(bool, CrossingMatch)> = None;
+        let mut best: Option<((bool, bool, f64), CrossingMatch)> = None;
         let slack = slack.max(0.0);
         let reach = 1.0 + slack;
         for (k, c) in self.crossings.iter().enumerate() {
@@ -990,24 +997,31 @@ impl Map {
             let walk = crate::geometry::unit(heading);
             let along = axis.dot(&walk);
             let aligned = along.abs() >= std::f64::consts::FRAC_1_SQRT_2;
-            let better =
-                best.is_none_or(|(b_aligned, b)| (aligned, -f.t.abs()) > (b_aligned, -b.t.abs()));
+            let inside = f.s >= c.road_start - slack
+                && f.s <= c.road_end + slack
+                && f.t.abs() <= c.width / 2.0 + slack;
+            let rank = (inside, aligned, -f.t.abs());
+            let better = best.is_none_or(|(b, _)| rank > b);
             if better {
-                // Off the road (within the noise) and walking sideways, away from the centre
-                // line (by more than the noise can flip): it is leaving the crossing, whatever
-                // the sign of `along`.
+                // Off the road (within the noise) and walking sideways, off the centre line by
+                // more than the noise can flip: away from it, it is leaving the crossing; towards
+                // it, coming onto the road from the nearer end, whatever the sign of `along`.
                 let sideways = Vec2::new(-axis.y, axis.x).dot(&walk);
                 let off_road = f.s < c.road_start + slack || f.s > c.road_end - slack;
-                let leaving = !aligned
+                let lateral = !aligned
                     && off_road
                     && f.t.abs() > slack
-                    && sideways * f.t > 0.0
                     && sideways.abs() >= std::f64::consts::FRAC_1_SQRT_2;
-                let dir = if leaving {
-                    if f.s < (c.road_start + c.road_end) / 2.0 {
+                let dir = if lateral {
+                    let outwards = if f.s < (c.road_start + c.road_end) / 2.0 {
                         -1.0
                     } else {
                         1.0
+                    };
+                    if sideways * f.t > 0.0 {
+                        outwards
+                    } else {
+                        -outwards
                     }
                 } else if along >= 0.0 {
                     1.0
@@ -1019,8 +1033,9 @@ impl Map {
                     s: f.s,
                     t: f.t,
                     dir,
+                    sideways: !aligned && !off_road,
                 };
-                best = Some((aligned, m));
+                best = Some((rank, m));
             }
         }
         best.map(|(_, m)| m)
