@@ -12,7 +12,7 @@
 #   SUMO    masked policies × a–e × 10,000       -> docs/eval-sumo-masked.json, …-seed$SEED2.json
 #           rule-based, rl × a–e × 2,000                            -> docs/eval-sumo-baselines.json
 #   benches decision and updater (Fig. 6), the P_S calibration, then safeturn report;
-#   then seeds run once (FRESH, default 20261270): mirror 4 policies × a–e, SUMO masked
+#   then seeds run once (FRESH, default 20261280): mirror 4 policies × a–e, SUMO masked
 #   (FRESH+2), each updater masked a, b, e (FRESH+1).
 # About 2.5 hours on 2 cores.
 #
@@ -110,7 +110,7 @@ echo "grid and report in $(( $(date +%s) - START )) s: $OUT/report/index.html"
 
 # Seeds run once after the session's changes were settled (nobody looked at them before):
 # the masked policies' safety figures at seeds nobody tuned on.
-FRESH="${FRESH:-20261270}"
+FRESH="${FRESH:-20261280}"
 job "eval-mirror-seed$FRESH" --world mirror --scenario all \
   --policy rule-based,safe-rule-based,safe-rl,rl --episodes "$MASKED" --seed "$FRESH"
 job "eval-sumo-masked-seed$((FRESH + 2))" --world sumo --scenario all \
