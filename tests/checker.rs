@@ -381,6 +381,20 @@ fn ped_on(map: &Map, id: u32, k: usize, s: f64, speed: f64) -> Pedestrian {
     }
 }
 
+/// The previous-observation belief of `scene` seen exactly, with the evaluation sensor's noise
+/// margins.
+fn evaluation_belief(map: &Map, scene: &Scene) -> safeturn::belief::Belief {
+    use safeturn::belief::{BeliefUpdater, PreviousObservation};
+    let mut u = PreviousObservation::new(&safeturn::scenario::SensorSpec::EVALUATION);
+    u.update(
+        map,
+        &safeturn::sensor::Observation {
+            scene: scene.clone(),
+        },
+    );
+    u.belief().clone()
+}
+
 fn ego(map: &Map, s: f64, v: f64) -> EgoState {
     let (pos, heading) = map.ego().pose(s);
     EgoState {
@@ -694,9 +708,7 @@ fn a_pedestrian_cannot_have_stepped_out_while_its_crossing_was_held() {
     // had it stepped out, it would have done so more than 2 s ago and walked on at least
     // `PAST_KERB_MIN_SPEED` since. So within that distance past the kerb it is not, and the
     // shield's interval has a gap there; without the hold it is the whole noise interval.
-    use safeturn::belief::{BeliefUpdater, PAST_KERB_MIN_SPEED, PreviousObservation};
-    use safeturn::scenario::SensorSpec;
-    use safeturn::sensor::Observation;
+    use safeturn::belief::PAST_KERB_MIN_SPEED;
     let map = Map::load_default().unwrap();
     let params = Params::default();
     let k = map.crossings.iter().position(|c| c.id == "C_c1").unwrap();
@@ -710,15 +722,8 @@ fn a_pedestrian_cannot_have_stepped_out_while_its_crossing_was_held() {
         pedestrians: vec![ped],
         obstacles: vec![],
     };
-    let mut u = PreviousObservation::new(&SensorSpec::EVALUATION);
-    u.update(
-        &map,
-        &Observation {
-            scene: scene.clone(),
-        },
-    );
     let idx = safeturn::behavior::SceneIndex::new(&map, &scene);
-    let b = u.belief().clone();
+    let b = evaluation_belief(&map, &scene);
     let m = b.ped_margin(&map, &ped);
     assert!(m > 0.5, "{m}");
     let free = b.shield_pedestrian(&map, &params, &idx, &ped).1;
@@ -748,9 +753,7 @@ fn a_pedestrian_seen_farther_into_the_held_stretch_than_the_noise_reaches_stands
     // taken for the noise of one at the stretch's ends, but only within two margins of them.
     // Farther in, no walker the model allows explains it: SUMO's walkers stop where the
     // model's walk on, and the shield must not move it away.
-    use safeturn::belief::{BeliefUpdater, PAST_KERB_MIN_SPEED, PreviousObservation};
-    use safeturn::scenario::SensorSpec;
-    use safeturn::sensor::Observation;
+    use safeturn::belief::PAST_KERB_MIN_SPEED;
     let map = Map::load_default().unwrap();
     let params = Params::default();
     let k = map.crossings.iter().position(|c| c.id == "C_c1").unwrap();
@@ -768,15 +771,8 @@ fn a_pedestrian_seen_farther_into_the_held_stretch_than_the_noise_reaches_stands
     holds[k] = hold;
     let view = |s: f64| {
         let scene = scene_with(s);
-        let mut u = PreviousObservation::new(&SensorSpec::EVALUATION);
-        u.update(
-            &map,
-            &Observation {
-                scene: scene.clone(),
-            },
-        );
         let idx = safeturn::behavior::SceneIndex::new(&map, &scene);
-        let b = u.belief().clone().with_ego_holds(holds.clone());
+        let b = evaluation_belief(&map, &scene).with_ego_holds(holds.clone());
         let p = scene.pedestrians[0];
         let m = b.ped_margin(&map, &p);
         let (shown, spans) = b.shield_pedestrian(&map, &params, &idx, &p);
@@ -812,9 +808,6 @@ fn a_pedestrian_stepping_sideways_on_the_road_is_evaluated_walking_either_way() 
     // SUMO's walkers change stripes on the road: heading across the crossing, which says
     // nothing of the way they walk along it. The shield takes the worse of both ways, and
     // the pair's P_S is the min of the two.
-    use safeturn::belief::{BeliefUpdater, PreviousObservation};
-    use safeturn::scenario::SensorSpec;
-    use safeturn::sensor::Observation;
     let map = Map::load_default().unwrap();
     let t = paper_table();
     let k = map.crossings.iter().position(|c| c.id == "C_c1").unwrap();
@@ -832,14 +825,7 @@ fn a_pedestrian_stepping_sideways_on_the_road_is_evaluated_walking_either_way() 
         pedestrians: vec![sideways],
         obstacles: vec![],
     };
-    let mut u = PreviousObservation::new(&SensorSpec::EVALUATION);
-    u.update(
-        &map,
-        &Observation {
-            scene: scene.clone(),
-        },
-    );
-    let b = u.belief().clone();
+    let b = evaluation_belief(&map, &scene);
     let dirs: Vec<f64> = b
         .shield_directions(&map, &sideways)
         .iter()
